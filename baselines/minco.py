@@ -1,0 +1,930 @@
+"""MINCO trajectories and the perching-trajectory planner (paper Sec. II-B-1).
+
+MINCO (Wang et al., "Geometrically constrained trajectory optimization for
+multicopters", IEEE T-RO 2022) parameterises the unique piecewise polynomial
+of degree ``2s - 1`` that minimises ``integral ||p^(s)||^2`` for given head and
+tail states, interior waypoints and piece durations. Its coefficients solve a
+banded ``2sN x 2sN`` linear system, so both the trajectory and the gradient of
+any cost with respect to waypoints, durations and the tail state cost O(N).
+
+:class:`MincoTrajectory` is that trajectory (s = 3: minimum jerk, quintic
+pieces; s = 4: minimum snap, degree-7 pieces). :class:`PerchPlanner` solves
+the perching problem: from hover in front of a plane to a point near it with
+the thrust direction parallel to the plane normal, using L-BFGS over interior
+waypoints, (mapped) durations and the free terminal quantities, with speed,
+thrust and tilt-rate limits as penalties sampled along each piece.
+
+Array conventions: states and waypoints are column-stacked, ``(3, s)`` and
+``(3, N - 1)``; sampled values are row-stacked, ``(n, 3)`` (or ``(3,)`` for a
+scalar time). Coefficients are ``(N, 2s, 3)`` with ``c[i, k]`` multiplying
+``t**k`` on piece ``i`` (local time ``t`` in ``[0, T_i]``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from scipy.linalg import lapack
+from scipy.optimize import minimize
+
+from baselines import flatness
+from perch_gym.params import GRAVITY, RotorParams
+
+_E_Z = np.array([0.0, 0.0, 1.0])
+# Surface-clearance violations are measured in units of this length.
+_DEPTH_SCALE_M = 0.05
+
+
+# --------------------------------------------------------------------------
+# Polynomial helpers
+# --------------------------------------------------------------------------
+
+
+def _falling_factorials(max_order: int, size: int) -> np.ndarray:
+    """``ff[d, m] = m! / (m - d)!`` for ``m >= d``, else 0 (d-th derivative of t^m)."""
+    ff = np.zeros((max_order + 1, size))
+    for d in range(max_order + 1):
+        for m in range(d, size):
+            ff[d, m] = math.perm(m, d)
+    return ff
+
+
+def _power_index(max_order: int, size: int) -> np.ndarray:
+    """``idx[d, m] = max(m - d, 0)``: the exponent of t in the d-th derivative of t^m."""
+    orders = np.arange(max_order + 1)[:, None]
+    return np.maximum(np.arange(size)[None, :] - orders, 0)
+
+
+def _basis(times: np.ndarray, max_order: int, size: int) -> np.ndarray:
+    """Derivative basis ``B[..., d, m] = d^d/dt^d t^m`` at ``times`` for d <= max_order."""
+    powers = times[..., None] ** np.arange(size)
+    return _falling_factorials(max_order, size) * powers[..., _power_index(max_order, size)]
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Sparsity pattern of the MINCO system for one (s, N); built once and cached."""
+
+    s: int
+    pieces: int
+    kl: int
+    ku: int
+    const_ab: tuple[np.ndarray, np.ndarray]  # (band row, column) of constant entries
+    const_val: np.ndarray
+    var_ab: tuple[np.ndarray, np.ndarray]  # (band row, column) of duration-dependent entries
+    var_src: tuple[np.ndarray, np.ndarray, np.ndarray]  # (piece, order, power) into E
+    end_rows: np.ndarray  # rows that evaluate a piece at its end time
+    end_piece: np.ndarray
+    end_order: np.ndarray
+    head_rows: np.ndarray
+    waypoint_rows: np.ndarray
+    tail_rows: np.ndarray
+
+
+@functools.lru_cache(maxsize=32)
+def _layout(s: int, pieces: int) -> _Layout:
+    """Row/column pattern of the banded system (pure function of s and N).
+
+    Row order: s head rows (derivatives 0..s-1 of piece 0 at t=0); per joint i,
+    one waypoint row then 2s-1 continuity rows (derivatives 0..2s-2, piece i at
+    T_i minus piece i+1 at 0); s tail rows. This keeps the band at
+    (kl, ku) = (s + 1, s - 1).
+    """
+    size = 2 * s
+    kl, ku = s + 1, s - 1
+    const_rows, const_cols, const_vals = list(range(s)), list(range(s)), [math.factorial(j) for j in range(s)]
+    end_rows, end_piece, end_order = [], [], []
+    for i in range(pieces - 1):
+        base = s + size * i
+        end_rows.append(base)
+        end_piece.append(i)
+        end_order.append(0)
+        for j in range(size - 1):
+            end_rows.append(base + 1 + j)
+            end_piece.append(i)
+            end_order.append(j)
+            const_rows.append(base + 1 + j)
+            const_cols.append(size * (i + 1) + j)
+            const_vals.append(-math.factorial(j))
+    tail_rows = [s + size * (pieces - 1) + j for j in range(s)]
+    end_rows += tail_rows
+    end_piece += [pieces - 1] * s
+    end_order += list(range(s))
+    var_rows, var_cols, src_piece, src_order, src_power = [], [], [], [], []
+    for row, piece, order in zip(end_rows, end_piece, end_order):
+        for k in range(order, size):
+            var_rows.append(row)
+            var_cols.append(size * piece + k)
+            src_piece.append(piece)
+            src_order.append(order)
+            src_power.append(k)
+    shift = kl + ku
+
+    def band(rows: list[int], cols: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        r, c = np.asarray(rows), np.asarray(cols)
+        return shift + r - c, c
+
+    return _Layout(
+        s=s,
+        pieces=pieces,
+        kl=kl,
+        ku=ku,
+        const_ab=band(const_rows, const_cols),
+        const_val=np.asarray(const_vals, dtype=float),
+        var_ab=band(var_rows, var_cols),
+        var_src=(np.asarray(src_piece), np.asarray(src_order), np.asarray(src_power)),
+        end_rows=np.asarray(end_rows),
+        end_piece=np.asarray(end_piece),
+        end_order=np.asarray(end_order),
+        head_rows=np.arange(s),
+        waypoint_rows=np.asarray([s + size * i for i in range(pieces - 1)], dtype=int),
+        tail_rows=np.asarray(tail_rows),
+    )
+
+
+class MincoGradient(NamedTuple):
+    """Gradient of a cost with respect to MINCO's parameters.
+
+    Attributes:
+        head: ``(3, s)``.
+        waypoints: ``(3, N - 1)``.
+        tail: ``(3, s)``.
+        durations: ``(N,)`` (total derivative: through the coefficients and direct).
+    """
+
+    head: np.ndarray
+    waypoints: np.ndarray
+    tail: np.ndarray
+    durations: np.ndarray
+
+
+def _check_state(name: str, state: np.ndarray, s: int) -> np.ndarray:
+    array = np.asarray(state, dtype=float)
+    if array.shape != (3, s):
+        raise ValueError(f"{name} must have shape (3, {s}) for s={s}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite")
+    return array
+
+
+class MincoTrajectory:
+    """Minimum-control-effort piecewise polynomial through waypoints (MINCO).
+
+    Args:
+        head: ``(3, s)`` start state: position and its first s-1 derivatives.
+        tail: ``(3, s)`` end state, same layout.
+        waypoints: ``(3, N - 1)`` interior waypoints (``(3, 0)`` for one piece).
+        durations: ``(N,)`` piece durations, s, all > 0.
+        s: 3 (minimum jerk, degree 5) or 4 (minimum snap, degree 7).
+
+    Raises:
+        ValueError: on s not in {3, 4}, wrong shapes, non-finite values or a
+            non-positive duration.
+    """
+
+    def __init__(
+        self,
+        head: np.ndarray,
+        tail: np.ndarray,
+        waypoints: np.ndarray,
+        durations: np.ndarray,
+        s: int = 3,
+    ) -> None:
+        if s not in (3, 4):
+            raise ValueError(f"s must be 3 (min jerk) or 4 (min snap), got {s!r}")
+        durations = np.asarray(durations, dtype=float).reshape(-1)
+        if durations.size < 1:
+            raise ValueError("durations must hold at least one piece duration")
+        if not np.all(np.isfinite(durations)) or np.any(durations <= 0.0):
+            raise ValueError(f"durations must all be finite and > 0 s, got {durations}")
+        pieces = durations.size
+        waypoints = np.asarray(waypoints, dtype=float).reshape(3, -1) if np.size(waypoints) else np.zeros((3, 0))
+        if waypoints.shape != (3, pieces - 1):
+            raise ValueError(
+                f"waypoints must have shape (3, {pieces - 1}) for {pieces} durations, "
+                f"got {np.shape(waypoints)}"
+            )
+        self._s = s
+        self._head = _check_state("head", head, s)
+        self._tail = _check_state("tail", tail, s)
+        self._waypoints = waypoints
+        self._durations = durations
+        self._layout = _layout(s, pieces)
+        self._solve()
+
+    # ---- construction -----------------------------------------------------
+
+    def _solve(self) -> None:
+        lay, size = self._layout, 2 * self._s
+        pieces = lay.pieces
+        # End-evaluation matrices: E[i, d, k] = d-th derivative of t^k at T_i.
+        self._end_basis = _basis(self._durations, size - 1, size)
+        band = np.zeros((2 * lay.kl + lay.ku + 1, size * pieces), order="F")
+        band[lay.const_ab] = lay.const_val
+        band[lay.var_ab] = self._end_basis[lay.var_src]
+        lu, piv, info = lapack.dgbtrf(band, lay.kl, lay.ku)
+        if info != 0:
+            raise ValueError(f"MINCO system is singular (LAPACK info {info}); check durations")
+        rhs = np.zeros((size * pieces, 3))
+        rhs[lay.head_rows] = self._head.T
+        rhs[lay.waypoint_rows] = self._waypoints.T
+        rhs[lay.tail_rows] = self._tail.T
+        solution, _ = lapack.dgbtrs(lu, lay.kl, lay.ku, rhs, piv)
+        self._lu, self._piv = lu, piv
+        self._coefficients = solution.reshape(pieces, size, 3)
+        self._coefficients.setflags(write=False)
+        # All derivatives (0..2s-1) of each piece at its end time.
+        self._end_values = np.einsum("idk,ikx->idx", self._end_basis, self._coefficients)
+
+    # ---- properties ---------------------------------------------------------
+
+    @property
+    def s(self) -> int:
+        """Order of the minimised derivative (3 jerk, 4 snap)."""
+        return self._s
+
+    @property
+    def num_pieces(self) -> int:
+        """Number of polynomial pieces N."""
+        return self._layout.pieces
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """``(N, 2s, 3)`` read-only; ``c[i, k]`` multiplies ``t**k`` on piece i."""
+        return self._coefficients
+
+    @property
+    def durations(self) -> np.ndarray:
+        """``(N,)`` piece durations, s (a copy)."""
+        return self._durations.copy()
+
+    @property
+    def duration(self) -> float:
+        """Total duration, s."""
+        return float(self._durations.sum())
+
+    @property
+    def joint_times(self) -> np.ndarray:
+        """``(N + 1,)`` start time of each piece and the end time, s."""
+        return np.concatenate([[0.0], np.cumsum(self._durations)])
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        """``(3, N - 1)`` interior waypoints (a copy)."""
+        return self._waypoints.copy()
+
+    # ---- evaluation -----------------------------------------------------------
+
+    def evaluate(self, t: np.ndarray | float, order: int = 0) -> np.ndarray:
+        """The ``order``-th derivative at times ``t``.
+
+        Args:
+            t: time(s) in ``[0, duration]``, s; any shape.
+            order: derivative order >= 0 (0 position, 1 velocity, ...).
+
+        Returns:
+            ``t.shape + (3,)``.
+
+        Raises:
+            ValueError: for a negative order or a time outside the trajectory.
+        """
+        if order < 0:
+            raise ValueError(f"order must be >= 0, got {order}")
+        times = np.asarray(t, dtype=float)
+        end = self.duration
+        if np.any(times < -1e-12) or np.any(times > end * (1 + 1e-12) + 1e-12):
+            raise ValueError(f"t must lie in [0, {end}] s")
+        size = 2 * self._s
+        if order >= size:
+            return np.zeros(times.shape + (3,))
+        joints = self.joint_times
+        piece = np.clip(np.searchsorted(joints, times, side="right") - 1, 0, self.num_pieces - 1)
+        local = np.clip(times - joints[piece], 0.0, None)
+        powers = local[..., None] ** np.arange(size - order)
+        weights = np.array([math.perm(m, order) for m in range(order, size)])
+        coeffs = self._coefficients[piece][..., order:, :]
+        return np.einsum("...m,...mx->...x", powers * weights, coeffs)
+
+    # ---- cost and gradients ----------------------------------------------------
+
+    def _effort_matrices(self) -> np.ndarray:
+        """``Q[i, k, l]`` (k, l >= s) with ``J_i = sum c_k . c_l Q[i, k, l]``."""
+        s = self._s
+        ks = np.arange(s, 2 * s)
+        gain = np.array([math.perm(k, s) for k in ks], dtype=float)
+        expo = ks[:, None] + ks[None, :] - 2 * s + 1
+        return (gain[:, None] * gain[None, :] / expo) * self._durations[:, None, None] ** expo
+
+    def control_effort(self) -> float:
+        """``J = sum_i integral_0^T_i ||p_i^(s)(t)||^2 dt`` (closed form)."""
+        high = self._coefficients[:, self._s :, :]
+        return float(np.einsum("ikx,ikl,ilx->", high, self._effort_matrices(), high))
+
+    def control_effort_gradient(self) -> tuple[np.ndarray, np.ndarray]:
+        """Partial gradients of :meth:`control_effort`.
+
+        Returns:
+            ``(dJ/dc, dJ/dT)``: ``(N, 2s, 3)`` with respect to the coefficients
+            at fixed durations, and ``(N,)`` with respect to the durations at
+            fixed coefficients (``||p_i^(s)(T_i)||^2``). Feed both to
+            :meth:`propagate_gradient` for the total gradient.
+        """
+        s = self._s
+        grad_c = np.zeros_like(self._coefficients)
+        high = self._coefficients[:, s:, :]
+        grad_c[:, s:, :] = 2.0 * np.einsum("ikl,ilx->ikx", self._effort_matrices(), high)
+        grad_t = np.sum(self._end_values[:, s, :] ** 2, axis=-1)
+        return grad_c, grad_t
+
+    def propagate_gradient(self, grad_coefficients: np.ndarray, grad_durations: np.ndarray) -> MincoGradient:
+        """Chain a cost's partial gradients through the MINCO map (adjoint solve).
+
+        For ``M(T) c = b(head, waypoints, tail)`` and a cost ``K(c, T)``:
+        ``lambda = M^-T dK/dc``; ``dK/db = lambda`` and
+        ``dK/dT_i = dK/dT_i|_c - lambda . (dM/dT_i c)``, where ``dM/dT_i c``
+        holds the next derivative of piece i at ``T_i`` in each row that
+        evaluates piece i at its end.
+
+        Args:
+            grad_coefficients: ``(N, 2s, 3)`` partial gradient wrt coefficients.
+            grad_durations: ``(N,)`` partial gradient wrt durations.
+
+        Returns:
+            The total :class:`MincoGradient`.
+        """
+        lay, size = self._layout, 2 * self._s
+        grad_c = np.asarray(grad_coefficients, dtype=float)
+        if grad_c.shape != self._coefficients.shape:
+            raise ValueError(f"grad_coefficients must have shape {self._coefficients.shape}, got {grad_c.shape}")
+        grad_t = np.asarray(grad_durations, dtype=float)
+        if grad_t.shape != (lay.pieces,):
+            raise ValueError(f"grad_durations must have shape ({lay.pieces},), got {grad_t.shape}")
+        adjoint, _ = lapack.dgbtrs(self._lu, lay.kl, lay.ku, grad_c.reshape(size * lay.pieces, 3), self._piv, trans=1)
+        next_derivative = self._end_values[lay.end_piece, lay.end_order + 1]
+        through_system = np.einsum("rx,rx->r", adjoint[lay.end_rows], next_derivative)
+        total_t = grad_t - np.bincount(lay.end_piece, weights=through_system, minlength=lay.pieces)
+        return MincoGradient(
+            head=adjoint[lay.head_rows].T.copy(),
+            waypoints=adjoint[lay.waypoint_rows].T.copy(),
+            tail=adjoint[lay.tail_rows].T.copy(),
+            durations=total_t,
+        )
+
+    def grid(self, samples_per_piece: int, max_order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Derivatives on a uniform grid of ``samples_per_piece + 1`` points per piece.
+
+        Args:
+            samples_per_piece: K; sample j of piece i is at local time ``j T_i / K``.
+            max_order: highest derivative returned.
+
+        Returns:
+            ``(basis, values, fractions)``: basis ``(N, K+1, max_order+1, 2s)``,
+            values ``(N, K+1, max_order+1, 3)``, fractions ``(K+1,)`` = j / K.
+        """
+        if samples_per_piece < 1:
+            raise ValueError(f"samples_per_piece must be >= 1, got {samples_per_piece}")
+        fractions = np.arange(samples_per_piece + 1) / samples_per_piece
+        times = self._durations[:, None] * fractions[None, :]
+        basis = _basis(times, max_order, 2 * self._s)
+        values = np.einsum("ikdm,imx->ikdx", basis, self._coefficients)
+        return basis, values, fractions
+
+
+# --------------------------------------------------------------------------
+# Perching problem
+# --------------------------------------------------------------------------
+
+
+def plane_rotation(incline_deg: float, yaw_deg: float = 0.0) -> np.ndarray:
+    """Plane-to-world rotation ``Rz(yaw) @ Rx(-incline)`` (DESIGN.md frames).
+
+    Columns: plane x (along the surface, world x for yaw 0), plane y (down the
+    slope), plane z (from the free side into the surface).
+    """
+    a, y = math.radians(incline_deg), math.radians(yaw_deg)
+    rot_x = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)], [0.0, -math.sin(a), math.cos(a)]])
+    rot_z = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    return rot_z @ rot_x
+
+
+@dataclass(frozen=True)
+class PerchLimits:
+    """Kinematic limits enforced (as penalties) along the perching trajectory.
+
+    Attributes:
+        max_speed_m_s: speed limit, m/s.
+        min_thrust_m_s2: lower bound on |mass-normalised thrust|, m/s^2 (keeps
+            the rotors spinning and the attitude defined).
+        max_thrust_m_s2: upper bound on |thrust|, m/s^2; None = all four rotors
+            at full command over the mass (reverse ratio applied in case c).
+        max_tilt_rate_rad_s: bound on the tilt rate ``||(p, q)||`` = the rate of
+            the thrust axis, rad/s.
+    """
+
+    max_speed_m_s: float = 3.0
+    min_thrust_m_s2: float = 2.0
+    max_thrust_m_s2: float | None = None
+    max_tilt_rate_rad_s: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed_m_s", "min_thrust_m_s2", "max_tilt_rate_rad_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if self.max_thrust_m_s2 is not None and not self.max_thrust_m_s2 > max(self.min_thrust_m_s2, GRAVITY):
+            raise ValueError(
+                f"max_thrust_m_s2 must exceed max(min_thrust_m_s2, g={GRAVITY}), got {self.max_thrust_m_s2!r}"
+            )
+
+
+@dataclass(frozen=True)
+class PerchProblem:
+    """One perching trajectory problem, in the world frame.
+
+    Attributes:
+        incline_deg: plane incline alpha in [0, 180] deg (0 ceiling, 90 wall, 180 ground).
+        plane_yaw_deg: plane yaw, deg; the vehicle keeps this heading.
+        plane_centre: world position of the plane centre, m.
+        start_distance_m: the start hover point is this far from the centre
+            along the plane's -z, m.
+        standoff_m: the end point is this far back from the surface (plane -z), m.
+        fall_reserve_m: the end point is shifted up-slope (plane -y) by
+            ``fall_reserve_m * sin(alpha)``, leaving room for the slide under
+            gravity's in-plane component during the following steps, m.
+        clearance_m: the path must stay this far from the surface, m.
+        max_terminal_normal_speed_m_s: the end velocity along plane +z
+            (towards the surface) is free in ``[0, this]``, m/s; the
+            following MPC step brakes it (paper Sec. II-B-2). The tangential
+            components are free.
+        mass_kg: vehicle mass, kg; None = :func:`perch_gym.params.nominal_mass_kg`
+            (read from the MJCF, resolved only when needed).
+        limits: the :class:`PerchLimits`.
+        rotor: rotor parameters (for the maximum thrust).
+    """
+
+    incline_deg: float
+    plane_yaw_deg: float = 0.0
+    plane_centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_distance_m: float = 1.0
+    standoff_m: float = 0.2
+    fall_reserve_m: float = 0.3
+    clearance_m: float = 0.1
+    max_terminal_normal_speed_m_s: float = 1.0
+    mass_kg: float | None = None
+    limits: PerchLimits = field(default_factory=PerchLimits)
+    rotor: RotorParams = field(default_factory=RotorParams)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.incline_deg) and 0.0 <= self.incline_deg <= 180.0):
+            raise ValueError(f"incline_deg must be in [0, 180], got {self.incline_deg!r}")
+        if not math.isfinite(self.plane_yaw_deg):
+            raise ValueError(f"plane_yaw_deg must be finite, got {self.plane_yaw_deg!r}")
+        if np.shape(self.plane_centre) != (3,):
+            raise ValueError(f"plane_centre must have 3 elements, got {self.plane_centre!r}")
+        if not (0.0 <= self.clearance_m < self.standoff_m < self.start_distance_m <= 20.0):
+            raise ValueError(
+                "need 0 <= clearance_m < standoff_m < start_distance_m <= 20 m, got "
+                f"{self.clearance_m!r}, {self.standoff_m!r}, {self.start_distance_m!r}"
+            )
+        if not (math.isfinite(self.fall_reserve_m) and 0.0 <= self.fall_reserve_m <= 5.0):
+            raise ValueError(f"fall_reserve_m must be in [0, 5] m, got {self.fall_reserve_m!r}")
+        if not (math.isfinite(self.max_terminal_normal_speed_m_s) and 0.0 <= self.max_terminal_normal_speed_m_s <= 10.0):
+            raise ValueError(
+                f"max_terminal_normal_speed_m_s must be in [0, 10] m/s, got {self.max_terminal_normal_speed_m_s!r}"
+            )
+        if self.mass_kg is not None and not (0.2 <= self.mass_kg <= 5.0):
+            raise ValueError(f"mass_kg must be in [0.2, 5.0], got {self.mass_kg!r}")
+
+    @property
+    def case(self) -> str:
+        """Paper case: "a" (60-120 deg), "b" (< 60 deg) or "c" (> 120 deg)."""
+        if self.incline_deg > 120.0:
+            return "c"
+        return "a" if self.incline_deg >= 60.0 else "b"
+
+    @property
+    def thrust_sign(self) -> int:
+        """+1 in cases a/b, -1 (reversed thrust) in case c."""
+        return -1 if self.case == "c" else 1
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """``(3, 3)`` plane-to-world rotation."""
+        return plane_rotation(self.incline_deg, self.plane_yaw_deg)
+
+    @property
+    def yaw_rad(self) -> float:
+        """Vehicle heading along the trajectory, rad."""
+        return math.radians(self.plane_yaw_deg)
+
+    @property
+    def thrust_direction(self) -> np.ndarray:
+        """Required terminal direction of ``a + g e_z``: plane +z (a, b) or -z (c)."""
+        return self.thrust_sign * self.rotation[:, 2]
+
+    def start_position(self) -> np.ndarray:
+        """Nominal hover start, world frame, m."""
+        return np.asarray(self.plane_centre, dtype=float) - self.start_distance_m * self.rotation[:, 2]
+
+    def end_position(self) -> np.ndarray:
+        """Trajectory end point, world frame, m."""
+        shift = np.array([0.0, -self.fall_reserve_m * math.sin(math.radians(self.incline_deg)), -self.standoff_m])
+        return np.asarray(self.plane_centre, dtype=float) + self.rotation @ shift
+
+    def max_thrust(self) -> float:
+        """Bound on |mass-normalised thrust| for this case, m/s^2."""
+        if self.limits.max_thrust_m_s2 is not None:
+            return self.limits.max_thrust_m_s2
+        mass = self.mass_kg
+        if mass is None:
+            from perch_gym.params import nominal_mass_kg
+
+            mass = nominal_mass_kg()
+        ratio = self.rotor.reverse_thrust_ratio if self.thrust_sign < 0 else 1.0
+        return 4.0 * self.rotor.max_thrust_n * ratio / mass
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Optimiser settings.
+
+    Attributes:
+        s: 3 (minimum jerk) or 4 (minimum snap; the terminal jerk is then 0).
+        num_pieces: number of polynomial pieces N.
+        samples_per_piece: penalty samples per piece (K + 1 points, trapezoidal weights).
+        time_weight: rho, cost per second of total duration.
+        penalty_weight: weight of the cubic penalty on each normalised violation.
+        limit_margin: penalties act from ``(1 - margin)`` of each limit, so the
+            optimum sits just inside the limits between samples as well.
+        initial_duration_s: total duration of the cold-start guess, s.
+        max_iterations: L-BFGS iteration cap.
+        gradient_tolerance: L-BFGS projected-gradient tolerance.
+        cost_tolerance: L-BFGS relative cost-decrease tolerance.
+    """
+
+    s: int = 3
+    num_pieces: int = 3
+    samples_per_piece: int = 12
+    time_weight: float = 200.0
+    penalty_weight: float = 1e5
+    limit_margin: float = 0.02
+    initial_duration_s: float = 1.5
+    max_iterations: int = 300
+    gradient_tolerance: float = 1e-5
+    cost_tolerance: float = 1e-10
+
+    def __post_init__(self) -> None:
+        if self.s not in (3, 4):
+            raise ValueError(f"s must be 3 or 4, got {self.s!r}")
+        if not (1 <= self.num_pieces <= 50):
+            raise ValueError(f"num_pieces must be in [1, 50], got {self.num_pieces!r}")
+        if not (2 <= self.samples_per_piece <= 1000):
+            raise ValueError(f"samples_per_piece must be in [2, 1000], got {self.samples_per_piece!r}")
+        if not (0.0 <= self.limit_margin < 0.5):
+            raise ValueError(f"limit_margin must be in [0, 0.5), got {self.limit_margin!r}")
+        for name in ("time_weight", "penalty_weight", "initial_duration_s"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+
+
+def _duration_map(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth positive map tau -> T and dT/dtau (C^1, T(0) = 1, as in Wang et al.).
+
+    ``T = tau^2/2 + tau + 1`` for tau > 0, ``1 / (tau^2/2 - tau + 1)`` otherwise.
+    """
+    pos = tau > 0.0
+    den = 0.5 * tau * tau - tau + 1.0
+    value = np.where(pos, 0.5 * tau * tau + tau + 1.0, 1.0 / den)
+    slope = np.where(pos, tau + 1.0, (1.0 - tau) / (den * den))
+    return value, slope
+
+
+def _duration_inverse(duration: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_duration_map`."""
+    duration = np.asarray(duration, dtype=float)
+    big = duration > 1.0
+    d = np.where(big, duration, 1.0 / duration)
+    root = np.sqrt(np.maximum(2.0 * d - 1.0, 0.0))
+    return np.where(big, root - 1.0, 1.0 - root)
+
+
+def _cubic(violation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic penalty max(v, 0)^3 and its derivative (C^2)."""
+    v = np.maximum(violation, 0.0)
+    return v * v * v, 3.0 * v * v
+
+
+class PlanSample(NamedTuple):
+    """Reference for the tracking controller at time(s) t (world frame, SI).
+
+    Attributes:
+        p: position, m. v: velocity, m/s. a: acceleration, m/s^2. j: jerk, m/s^3.
+        thrust: signed mass-normalised collective thrust along body +z, m/s^2.
+        quaternion: attitude ``(w, x, y, z)``, body to world.
+        body_rates: ``(p, q, r)``, rad/s.
+    """
+
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    j: np.ndarray
+    thrust: np.ndarray
+    quaternion: np.ndarray
+    body_rates: np.ndarray
+
+
+@dataclass(frozen=True)
+class PerchPlan:
+    """An optimised perching trajectory with its flatness-derived references.
+
+    Attributes:
+        trajectory: the :class:`MincoTrajectory`.
+        problem: the :class:`PerchProblem` it solves.
+        decision: optimiser variables (pass the plan as ``warm_start``).
+        cost: final objective value.
+        iterations: L-BFGS iterations used.
+        solve_time_s: wall time of the optimisation, s.
+        converged: the optimiser's success flag.
+    """
+
+    trajectory: MincoTrajectory
+    problem: PerchProblem
+    decision: np.ndarray
+    cost: float
+    iterations: int
+    solve_time_s: float
+    converged: bool
+
+    @property
+    def duration(self) -> float:
+        """Total duration, s."""
+        return self.trajectory.duration
+
+    @property
+    def thrust_sign(self) -> int:
+        """Sign of thrust along the whole plan (+1 cases a/b, -1 case c)."""
+        return self.problem.thrust_sign
+
+    def sample(self, t: np.ndarray | float) -> PlanSample:
+        """References at time(s) t, s; clamped to ``[0, duration]``.
+
+        Args:
+            t: scalar or array of times.
+
+        Returns:
+            A :class:`PlanSample`; vectors have shape ``t.shape + (3,)``,
+            ``thrust`` has ``t.shape`` (m/s^2, signed; multiply by mass for N),
+            ``quaternion`` ``t.shape + (4,)``. In case c the plan uses the
+            reversed solution throughout (negative thrust, body +z along
+            ``-(a + g e_z)``); the tracking controller's two-solution choice
+            (:func:`baselines.flatness.closest_solution`) decides when to flip.
+        """
+        times = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        p, v, a, j = (self.trajectory.evaluate(times, order) for order in range(4))
+        state = flatness.flat_to_state(a, j, self.problem.yaw_rad, 0.0, thrust_sign=self.thrust_sign)
+        return PlanSample(p, v, a, j, state.thrust, state.quaternion, state.body_rates)
+
+
+class PerchPlanner:
+    """Optimises perching trajectories for one :class:`PerchProblem`.
+
+    Decision vector: interior waypoints (3 (N - 1), world frame), duration
+    parameters tau (N, mapped by :func:`_duration_map`), the terminal
+    velocity in plane x, y, z (3; the z component, towards the surface, boxed
+    in ``[0, max_terminal_normal_speed]``) and the terminal thrust magnitude
+    (1, boxed inside the thrust limits); L-BFGS-B handles the boxes. The
+    terminal acceleration is ``f_T d - g e_z`` with ``d`` the required thrust
+    direction, so the terminal attitude holds exactly for any decision.
+
+    Objective: ``J + rho * sum(T) + w * sum_samples dt * sum_k max(g_k, 0)^3``
+    over the normalised violations g_k of the speed, thrust (min and max),
+    tilt-rate and surface-clearance limits.
+
+    Args:
+        problem: the perching problem.
+        config: optimiser settings (defaults: :class:`PlannerConfig`).
+    """
+
+    def __init__(self, problem: PerchProblem, config: PlannerConfig | None = None) -> None:
+        self.problem = problem
+        self.config = config if config is not None else PlannerConfig()
+        margin = 1.0 - self.config.limit_margin
+        limits = problem.limits
+        self._max_thrust = problem.max_thrust()
+        self._speed2 = (margin * limits.max_speed_m_s) ** 2
+        self._thrust_hi2 = (margin * self._max_thrust) ** 2
+        self._thrust_lo2 = (limits.min_thrust_m_s2 / margin) ** 2
+        self._rate2 = (margin * limits.max_tilt_rate_rad_s) ** 2
+        self._terminal_thrust = (limits.min_thrust_m_s2 / margin**2, margin**2 * self._max_thrust)
+        rot = problem.rotation
+        self._rotation = rot
+        self._direction = problem.thrust_direction
+        self._plane_normal = rot[:, 2]
+        self._surface_offset = float(self._plane_normal @ np.asarray(problem.plane_centre, dtype=float))
+        self._end = problem.end_position()
+        pieces = self.config.num_pieces
+        self._n_q = 3 * (pieces - 1)
+
+    # ---- decision vector ----------------------------------------------------
+
+    def hover_state(self, position: np.ndarray | None = None) -> np.ndarray:
+        """``(3, s)`` hover head state at ``position`` (default: the problem's start)."""
+        head = np.zeros((3, self.config.s))
+        head[:, 0] = self.problem.start_position() if position is None else np.asarray(position, dtype=float)
+        return head
+
+    def initial_guess(self, head: np.ndarray) -> np.ndarray:
+        """Cold-start decision: straight-line waypoints, equal durations, mid thrust."""
+        pieces = self.config.num_pieces
+        frac = np.arange(1, pieces) / pieces
+        waypoints = head[:, :1] + (self._end - head[:, 0])[:, None] * frac[None, :]
+        tau = _duration_inverse(np.full(pieces, self.config.initial_duration_s / pieces))
+        lo, hi = self._terminal_thrust
+        terminal = [0.0, 0.0, 0.5 * self.problem.max_terminal_normal_speed_m_s, 0.5 * (lo + hi)]
+        return np.concatenate([waypoints.ravel(), tau, terminal])
+
+    def bounds(self) -> list[tuple[float | None, float | None]]:
+        """L-BFGS-B boxes: free waypoints and tau; boxed normal speed and thrust."""
+        free = [(None, None)] * (self._n_q + self.config.num_pieces + 2)
+        return free + [(0.0, self.problem.max_terminal_normal_speed_m_s), self._terminal_thrust]
+
+    def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        pieces, n_q = self.config.num_pieces, self._n_q
+        waypoints = x[:n_q].reshape(3, pieces - 1)
+        durations, slope = _duration_map(x[n_q : n_q + pieces])
+        terminal = x[n_q + pieces :]
+        return waypoints, durations, slope, terminal
+
+    def _tail(self, terminal: np.ndarray) -> np.ndarray:
+        """Tail state from the plane-frame end velocity (3) and thrust magnitude (1)."""
+        tail = np.zeros((3, self.config.s))
+        tail[:, 0] = self._end
+        tail[:, 1] = self._rotation @ terminal[:3]
+        tail[:, 2] = terminal[3] * self._direction - GRAVITY * _E_Z
+        return tail
+
+    def trajectory(self, x: np.ndarray, head: np.ndarray) -> MincoTrajectory:
+        """The MINCO trajectory for decision ``x`` from ``head`` (3, s)."""
+        waypoints, durations, _, terminal = self._unpack(np.asarray(x, dtype=float))
+        tail = self._tail(terminal)
+        return MincoTrajectory(head, tail, waypoints, durations, self.config.s)
+
+    # ---- penalties ---------------------------------------------------------------
+
+    def _sample_penalty(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-sample penalty and its gradient wrt (p, v, a, j).
+
+        Args:
+            values: ``(..., 4+, 3)`` position, velocity, acceleration, jerk.
+
+        Returns:
+            ``(phi (...), grad (..., 4, 3))`` before the penalty weight.
+        """
+        pos, vel, acc, jerk = (values[..., d, :] for d in range(4))
+        grad = np.zeros(values.shape[:-2] + (4, 3))
+        # Surface clearance: n . p - (n . centre) + clearance <= 0, in metres.
+        depth = pos @ self._plane_normal - self._surface_offset + self.problem.clearance_m
+        phi, dphi = _cubic(depth / _DEPTH_SCALE_M)
+        grad[..., 0, :] = (dphi / _DEPTH_SCALE_M)[..., None] * self._plane_normal
+        # Speed.
+        g, dg = _cubic((np.sum(vel * vel, axis=-1) - self._speed2) / self._speed2)
+        phi = phi + g
+        grad[..., 1, :] = (2.0 * dg / self._speed2)[..., None] * vel
+        # Thrust magnitude (max and min), on f^2 = |a + g e_z|^2.
+        force = acc + GRAVITY * _E_Z
+        f2 = np.sum(force * force, axis=-1)
+        g_hi, dg_hi = _cubic((f2 - self._thrust_hi2) / self._thrust_hi2)
+        g_lo, dg_lo = _cubic((self._thrust_lo2 - f2) / self._thrust_lo2)
+        phi = phi + g_hi + g_lo
+        d_f2 = dg_hi / self._thrust_hi2 - dg_lo / self._thrust_lo2
+        # Tilt rate^2 = (|j|^2 - (j.u)^2 / f2) / f2.
+        jj = np.sum(jerk * jerk, axis=-1)
+        ju = np.sum(jerk * force, axis=-1)
+        inv = 1.0 / f2
+        rate2 = (jj - ju * ju * inv) * inv
+        g_r, dg_r = _cubic((rate2 - self._rate2) / self._rate2)
+        phi = phi + g_r
+        w_r = dg_r / self._rate2
+        d_jerk = 2.0 * (jerk * inv[..., None] - (ju * inv * inv)[..., None] * force)
+        d_force = (
+            -2.0 * (jj * inv * inv)[..., None] * force
+            - 2.0 * (ju * inv * inv)[..., None] * jerk
+            + 4.0 * (ju * ju * inv**3)[..., None] * force
+        )
+        grad[..., 2, :] = 2.0 * d_f2[..., None] * force + w_r[..., None] * d_force
+        grad[..., 3, :] = w_r[..., None] * d_jerk
+        return phi, grad
+
+    def penalty(self, traj: MincoTrajectory) -> tuple[float, np.ndarray, np.ndarray]:
+        """Weighted, time-integrated penalty and its partial gradients.
+
+        Returns:
+            ``(P, dP/dc (N, 2s, 3), dP/dT (N,))`` (partials, for
+            :meth:`MincoTrajectory.propagate_gradient`).
+        """
+        k = self.config.samples_per_piece
+        basis, values, fractions = traj.grid(k, 4)
+        phi, grad = self._sample_penalty(values)
+        trapezoid = np.ones(k + 1)
+        trapezoid[[0, -1]] = 0.5
+        durations = traj.durations
+        weight = self.config.penalty_weight
+        step = weight * trapezoid / k  # dP/dT per unit phi, per sample
+        omega = durations[:, None] * step[None, :]
+        grad_c = np.einsum("ikdm,ikdx->imx", basis[:, :, :4], omega[:, :, None, None] * grad)
+        # d/dT_i through the sample times t = frac T_i: dphi/dt = grad . next derivative.
+        dphi_dt = np.einsum("ikdx,ikdx->ik", grad, values[:, :, 1:5])
+        grad_t = phi @ step + np.sum(omega * fractions[None, :] * dphi_dt, axis=1)
+        return float(np.sum(omega * phi)), grad_c, grad_t
+
+    # ---- objective ------------------------------------------------------------------
+
+    def objective(self, x: np.ndarray, head: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and exact gradient at decision ``x`` from ``head`` (3, s)."""
+        waypoints, durations, slope, terminal = self._unpack(x)
+        tail = self._tail(terminal)
+        traj = MincoTrajectory(head, tail, waypoints, durations, self.config.s)
+        effort = traj.control_effort()
+        grad_c, grad_t = traj.control_effort_gradient()
+        pen, pen_c, pen_t = self.penalty(traj)
+        rho = self.config.time_weight
+        total = traj.propagate_gradient(grad_c + pen_c, grad_t + pen_t + rho)
+        velocity_grad = self._rotation.T @ total.tail[:, 1]
+        thrust_grad = float(total.tail[:, 2] @ self._direction)
+        grad = np.concatenate(
+            [
+                total.waypoints.ravel(),
+                total.durations * slope,
+                velocity_grad,
+                [thrust_grad],
+            ]
+        )
+        return effort + rho * float(durations.sum()) + pen, grad
+
+    def plan(self, start: np.ndarray | None = None, warm_start: PerchPlan | None = None) -> PerchPlan:
+        """Optimise a perching trajectory.
+
+        Args:
+            start: ``(3,)`` hover start position or ``(3, s)`` full start
+                state; default: hover at the problem's start.
+            warm_start: a previous plan of the same configuration whose
+                decision vector seeds the optimiser.
+
+        Returns:
+            The :class:`PerchPlan`.
+        """
+        head = self._head(start)
+        if warm_start is not None:
+            x0 = np.asarray(warm_start.decision, dtype=float)
+            if x0.shape != (self._n_q + self.config.num_pieces + 4,):
+                raise ValueError("warm_start comes from a planner with a different num_pieces")
+        else:
+            x0 = self.initial_guess(head)
+        began = time.perf_counter()
+        result = minimize(
+            self.objective,
+            x0,
+            args=(head,),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=self.bounds(),
+            options={
+                "maxiter": self.config.max_iterations,
+                "gtol": self.config.gradient_tolerance,
+                "ftol": self.config.cost_tolerance,
+                "maxcor": 10,
+            },
+        )
+        elapsed = time.perf_counter() - began
+        return PerchPlan(
+            trajectory=self.trajectory(result.x, head),
+            problem=self.problem,
+            decision=result.x.copy(),
+            cost=float(result.fun),
+            iterations=int(result.nit),
+            solve_time_s=elapsed,
+            converged=bool(result.success),
+        )
+
+    def _head(self, start: np.ndarray | None) -> np.ndarray:
+        if start is None:
+            return self.hover_state()
+        start = np.asarray(start, dtype=float)
+        if start.shape == (3,):
+            return self.hover_state(start)
+        return _check_state("start", start, self.config.s)
+
+
+def plan_perch(
+    problem: PerchProblem,
+    config: PlannerConfig | None = None,
+    start: np.ndarray | None = None,
+    warm_start: PerchPlan | None = None,
+) -> PerchPlan:
+    """Convenience wrapper: ``PerchPlanner(problem, config).plan(start, warm_start)``."""
+    return PerchPlanner(problem, config).plan(start, warm_start)

@@ -1,0 +1,36 @@
+<!--
+  Perching scene: the quadrotor, a floor, lights and the target board. The
+  board is a mocap body posed at every reset (incline, yaw, offset), so a reset
+  never recompiles the model. Board frame = plane frame: origin at the centre
+  of the surface the vehicle perches on, +z pointing from the free side into
+  the board. Paper: transparent acrylic boards 120 cm wide.
+-->
+<mujoco model="perch_scene">
+  <include file="quadrotor.xml"/>
+
+  <option timestep="0.002" integrator="Euler" cone="elliptic" impratio="10"/>
+
+  <visual>
+    <global offwidth="1280" offheight="960"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.5 0.5 0.5"/>
+    <quality shadowsize="2048"/>
+  </visual>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="512" height="512" rgb1="0.30 0.32 0.35" rgb2="0.24 0.26 0.29"/>
+    <material name="floor" texture="grid" texrepeat="8 8" reflectance="0.05"/>
+    <material name="acrylic" rgba="0.55 0.8 0.95 0.55"/>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.65 0.8" rgb2="0.1 0.1 0.15" width="256" height="256"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" pos="0 0 6" dir="0 0 -1" directional="true" diffuse="0.6 0.6 0.6"/>
+    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 -0.001" material="floor" friction="1 0.005 0.0001"/>
+    <body name="board" mocap="true" pos="0 0 2">
+      <!-- 1.2 m x 1.2 m x 10 mm, lying behind the surface (plane +z). Low
+           friction here so the pads' own friction sets the contact's. -->
+      <geom name="board" type="box" size="0.6 0.6 0.005" pos="0 0 0.005" material="acrylic" friction="0.1 0.005 0.0001"/>
+      <site name="board_centre" size="0.01" group="4"/>
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,34 @@
+"""perch_gym: a MuJoCo quadrotor perching on planes of any incline by the ceiling effect.
+
+Importing the package registers the Gymnasium ids::
+
+    import gymnasium as gym
+    import perch_gym  # noqa: F401
+    env = gym.make("perch_gym/PerchWall-v0", action_type="attitude")
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from perch_gym.envs.task import TaskConfig
+
+__version__ = "0.1.0"
+
+_ENTRY = "perch_gym.envs.perch:PerchEnv"
+MAX_EPISODE_STEPS = round(TaskConfig.max_episode_seconds / TaskConfig.control_dt)
+
+ENV_IDS = {
+    "perch_gym/PerchCeiling-v0": {"incline_deg": 0.0},
+    "perch_gym/PerchWall-v0": {"incline_deg": 90.0},
+    "perch_gym/PerchGround-v0": {"incline_deg": 180.0},
+    "perch_gym/Perch-v0": {},
+}
+
+for _env_id, _kwargs in ENV_IDS.items():
+    if _env_id not in gymnasium.registry:
+        gymnasium.register(
+            id=_env_id, entry_point=_ENTRY, kwargs=_kwargs, max_episode_steps=MAX_EPISODE_STEPS
+        )
+
+__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "TaskConfig", "__version__"]

@@ -1,0 +1,259 @@
+"""PX4-style cascade for a bidirectional-thrust quadrotor.
+
+Outer (Python, control rate): position/velocity -> acceleration -> (signed
+thrust, attitude), choosing between the normal-attitude/positive-thrust and the
+reversed-attitude/negative-thrust solution, whichever is closer to the current
+attitude (paper Sec. II-A-2). Inner (compiled, physics rate): attitude ->
+body rates -> torques -> mixer -> motor commands, used by the ``attitude``
+and ``rates`` action types of the env.
+
+All four thrusts always point the same way (the paper's constraint): the
+mixer clips every rotor to the side of the collective command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from perch_gym._jit import jit
+from perch_gym.params import GRAVITY
+
+ACTION_TYPES = ("rates", "attitude", "motors")
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Inner-loop gains and the action scaling of the env's action types."""
+
+    attitude_gain: float = 10.0  # 1/s, tilt error (rad) -> body rate (rad/s)
+    rate_gain: tuple[float, float, float] = (30.0, 30.0, 12.0)  # 1/s, rate error -> ang. acc.
+    max_rate_rad_s: tuple[float, float, float] = (6.0, 6.0, 3.0)  # action +-1 in rates mode
+    max_roll_rad: float = math.pi  # attitude action +-1 (plane-relative roll)
+    max_pitch_rad: float = math.pi / 2  # attitude action +-1 (plane-relative pitch)
+
+    def as_array(self) -> np.ndarray:
+        """Packed for the compiled inner loop (layout: see ``inner_loop``)."""
+        return np.array(
+            [self.attitude_gain, *self.rate_gain, *self.max_rate_rad_s, self.max_roll_rad, self.max_pitch_rad],
+            dtype=np.float64,
+        )
+
+
+def mixer_matrix(rotor_xy: np.ndarray, yaw_sign: np.ndarray, torque_to_thrust: float) -> np.ndarray:
+    """Map four rotor thrusts (N) to [collective (N), torque x, y, z (N m)].
+
+    Args:
+        rotor_xy: (4, 2) rotor positions relative to the centre of mass, m.
+        yaw_sign: (4,) sign of each rotor's yaw reaction torque per unit
+            positive thrust (the MJCF's spin actuator gear).
+        torque_to_thrust: k_m / k_f, m.
+    """
+    return np.vstack(
+        [np.ones(4), rotor_xy[:, 1], -rotor_xy[:, 0], yaw_sign * torque_to_thrust]
+    ).astype(np.float64)
+
+
+@jit
+def plane_thrust_axis(roll: float, pitch: float, plane_rot: np.ndarray, out: np.ndarray) -> None:
+    """World direction of body +z for plane-relative (roll, pitch), paper eq. (2).
+
+    In the plane frame the axis is ``(-sin(pitch), sin(roll) cos(pitch),
+    cos(roll) cos(pitch))``; roll = pitch = 0 is the perched attitude.
+    """
+    ax = -math.sin(pitch)
+    ay = math.sin(roll) * math.cos(pitch)
+    az = math.cos(roll) * math.cos(pitch)
+    for i in range(3):
+        out[i] = plane_rot[i, 0] * ax + plane_rot[i, 1] * ay + plane_rot[i, 2] * az
+
+
+@jit
+def rates_from_attitude(
+    body_rot: np.ndarray, axis_des: np.ndarray, yaw_rate: float, gain: float, out: np.ndarray
+) -> None:
+    """Body rates (rad/s) that turn body +z toward ``axis_des`` (world, unit).
+
+    Reduced-attitude control: rotate about ``z_body x z_des`` at ``gain`` times
+    the angle between them; yaw rate passes through. ``body_rot`` is the
+    row-major world-from-body rotation (MuJoCo ``xmat``).
+    """
+    zx, zy, zz = body_rot[2], body_rot[5], body_rot[8]
+    cx = zy * axis_des[2] - zz * axis_des[1]
+    cy = zz * axis_des[0] - zx * axis_des[2]
+    cz = zx * axis_des[1] - zy * axis_des[0]
+    sin_angle = math.sqrt(cx * cx + cy * cy + cz * cz)
+    cos_angle = zx * axis_des[0] + zy * axis_des[1] + zz * axis_des[2]
+    angle = math.atan2(sin_angle, cos_angle)
+    if sin_angle < 1e-9:
+        if cos_angle > 0.0:
+            out[0] = 0.0
+            out[1] = 0.0
+            out[2] = yaw_rate
+            return
+        # Exactly upside down: any horizontal axis works; flip about body x.
+        cx, cy, cz, sin_angle = body_rot[0], body_rot[3], body_rot[6], 1.0
+    scale = gain * angle / sin_angle
+    # World axis -> body frame: multiply by R^T.
+    out[0] = scale * (body_rot[0] * cx + body_rot[3] * cy + body_rot[6] * cz)
+    out[1] = scale * (body_rot[1] * cx + body_rot[4] * cy + body_rot[7] * cz)
+    out[2] = yaw_rate
+
+
+@jit
+def torque_from_rates(
+    omega: np.ndarray, rates_des: np.ndarray, inertia: np.ndarray, rate_gain: np.ndarray, out: np.ndarray
+) -> None:
+    """Body torque (N m): ``J k (w_des - w) + w x J w`` (gyroscopic feed-forward)."""
+    jx, jy, jz = inertia[0] * omega[0], inertia[1] * omega[1], inertia[2] * omega[2]
+    out[0] = inertia[0] * rate_gain[0] * (rates_des[0] - omega[0]) + omega[1] * jz - omega[2] * jy
+    out[1] = inertia[1] * rate_gain[1] * (rates_des[1] - omega[1]) + omega[2] * jx - omega[0] * jz
+    out[2] = inertia[2] * rate_gain[2] * (rates_des[2] - omega[2]) + omega[0] * jy - omega[1] * jx
+
+
+@jit
+def allocate(
+    collective: float,
+    torque: np.ndarray,
+    mixer_inv: np.ndarray,
+    max_thrust: float,
+    reverse_ratio: float,
+    deadband: float,
+    out: np.ndarray,
+) -> None:
+    """Motor commands in [-1, 1] for a signed collective command and torques.
+
+    ``collective`` is the fraction of the four rotors' maximum thrust (sign =
+    direction). Inside the ESC deadband all motors stop. When a rotor would
+    leave its range the torques are scaled down and the set shifted, keeping
+    every thrust on the collective's side (the paper's one-direction rule).
+    """
+    if abs(collective) < deadband:
+        for i in range(4):
+            out[i] = 0.0
+        return
+    limit = max_thrust if collective > 0.0 else max_thrust * reverse_ratio
+    lo, hi = (0.0, limit) if collective > 0.0 else (-limit, 0.0)
+    wrench = np.empty(4)
+    wrench[0] = collective * 4.0 * limit
+    wrench[1:] = torque
+    thrusts = mixer_inv @ wrench
+    mean = wrench[0] / 4.0
+    spread = thrusts.max() - thrusts.min()
+    if spread > hi - lo:
+        thrusts = mean + (thrusts - mean) * ((hi - lo) / spread)
+    shift = 0.0
+    if thrusts.max() > hi:
+        shift = hi - thrusts.max()
+    elif thrusts.min() < lo:
+        shift = lo - thrusts.min()
+    for i in range(4):
+        out[i] = min(max(thrusts[i] + shift, lo), hi) / limit
+
+
+@jit
+def inner_loop(
+    action_type: int,
+    action: np.ndarray,
+    body_rot: np.ndarray,
+    omega: np.ndarray,
+    plane_rot: np.ndarray,
+    gains: np.ndarray,
+    inertia: np.ndarray,
+    mixer_inv: np.ndarray,
+    max_thrust: float,
+    reverse_ratio: float,
+    deadband: float,
+    out: np.ndarray,
+) -> None:
+    """Motor commands for one physics step from an env action in [-1, 1]^4.
+
+    ``action_type``: 0 rates [collective, p, q, r], 1 attitude [collective,
+    plane roll, plane pitch, yaw rate], 2 motors [u0..u3]. ``gains`` is
+    ``ControllerGains.as_array()``.
+    """
+    if action_type == 2:
+        for i in range(4):
+            out[i] = action[i]
+        return
+    rates = np.empty(3)
+    if action_type == 0:
+        for i in range(3):
+            rates[i] = action[i + 1] * gains[4 + i]
+    else:
+        axis = np.empty(3)
+        plane_thrust_axis(action[1] * gains[7], action[2] * gains[8], plane_rot, axis)
+        rates_from_attitude(body_rot, axis, action[3] * gains[6], gains[0], rates)
+        for i in range(3):
+            rates[i] = min(max(rates[i], -gains[4 + i]), gains[4 + i])
+    torque = np.empty(3)
+    torque_from_rates(omega, rates, inertia, gains[1:4], torque)
+    allocate(action[0], torque, mixer_inv, max_thrust, reverse_ratio, deadband, out)
+
+
+def choose_thrust_attitude(
+    thrust_vector: np.ndarray, current_axis: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """Split a required specific-thrust vector into (signed magnitude, body +z).
+
+    Both (|f|, f/|f|) and (-|f|, -f/|f|) produce ``thrust_vector``; return the
+    one whose body axis is closer to ``current_axis`` (prevents needless flips).
+    """
+    magnitude = float(np.linalg.norm(thrust_vector))
+    if magnitude < 1e-9:
+        return 0.0, np.asarray(current_axis, dtype=np.float64)
+    axis = thrust_vector / magnitude
+    if float(np.dot(axis, current_axis)) >= 0.0:
+        return magnitude, axis
+    return -magnitude, -axis
+
+
+class HoverController:
+    """Holds a plane-frame position with the ``rates`` action, from the observation only.
+
+    A simple PD position loop on top of the env's inner loops (used by the
+    demo, the perf benchmark and the tests). It reads the observation layout
+    of ``PerchEnv`` (see ``perch_gym.envs.perch.OBS_SLICES``).
+
+    Args:
+        mass_kg: vehicle mass (for the collective command).
+        max_thrust_n: one rotor's maximum forward thrust.
+        target: plane-frame position to hold, m.
+        gains: inner-loop gains (for the attitude P gain and rate scaling).
+        kp, kd: position loop gains, 1/s^2 and 1/s.
+    """
+
+    def __init__(
+        self,
+        mass_kg: float,
+        max_thrust_n: float,
+        target: np.ndarray,
+        gains: ControllerGains | None = None,
+        kp: float = 4.0,
+        kd: float = 3.0,
+    ) -> None:
+        self.mass_kg = mass_kg
+        self.max_thrust_n = max_thrust_n
+        self.target = np.asarray(target, dtype=np.float64)
+        self.gains = gains or ControllerGains()
+        self.kp, self.kd = kp, kd
+
+    def action(self, position: np.ndarray, velocity: np.ndarray, plane_rot_body: np.ndarray,
+               up_in_plane: np.ndarray) -> np.ndarray:
+        """Rates action [collective, p, q, r] in [-1, 1] (all vectors in the plane frame)."""
+        accel = self.kp * (self.target - position) - self.kd * velocity
+        thrust_vector = accel + GRAVITY * up_in_plane
+        body_z = plane_rot_body[:, 2]
+        magnitude, axis = choose_thrust_attitude(thrust_vector, body_z)
+        # Only the component along the current body axis helps right now.
+        collective = self.mass_kg * magnitude * max(float(np.dot(axis, body_z)), 0.0)
+        collective /= 4.0 * self.max_thrust_n
+        rates = np.empty(3)
+        rates_from_attitude(plane_rot_body.reshape(9), axis, 0.0, self.gains.attitude_gain, rates)
+        # Keep the nose along plane x: yaw rate from (body x cross plane x) . body z.
+        bx, bz = plane_rot_body[:, 0], body_z
+        rates[2] = 2.0 * float(bx[2] * bz[1] - bx[1] * bz[2])
+        scaled = rates / np.asarray(self.gains.max_rate_rad_s)
+        return np.clip(np.concatenate([[collective], scaled]), -1.0, 1.0).astype(np.float32)

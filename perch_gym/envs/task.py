@@ -1,0 +1,93 @@
+"""Task settings and reward terms of the perching envs (no MuJoCo here).
+
+Each reward term is a small pure function of the task state; ``PerchEnv``
+multiplies by the weights in :class:`TaskConfig`, reports every weighted term
+in ``info["reward_<term>"]`` and returns their sum.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+REWARD_TERMS = ("progress", "alignment", "contact", "perched", "power", "crash")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything about the task that is not the vehicle (kwargs override fields)."""
+
+    physics_dt: float = 0.002  # s, 500 Hz physics
+    control_dt: float = 0.01  # s, 100 Hz control
+    start_distance: float = 1.0  # m, hover start from the plane centre along plane -z
+    reset_noise_scale: float = 1.0  # multiplies the nominal start noise below
+    start_position_noise_m: float = 0.03  # per axis, uniform +-
+    start_velocity_noise_m_s: float = 0.03
+    start_tilt_noise_rad: float = 0.03
+    start_rate_noise_rad_s: float = 0.03
+    max_episode_seconds: float = 15.0  # s: perch (~3 s), throttle search (~6 s), >= 2 s held
+    hold_seconds: float = 2.0  # s perched without a break at the end = success
+    perch_tilt_deg: float = 10.0  # max angle between body +z and plane +z when perched
+    perch_speed_m_s: float = 0.1  # max plane-frame speed when perched
+    crash_impact_speed_m_s: float = 1.5  # normal speed at first touch above this = crash
+    flight_radius_m: float = 3.0  # leaving this ball around the plane centre = crash
+    alignment_length_m: float = 0.3  # distance scale of the alignment reward
+    # Reward weights (per unit of each term; see the term functions).
+    w_progress: float = 2.0
+    w_alignment: float = 0.5
+    w_contact: float = 0.5
+    w_perched: float = 2.0
+    w_power: float = 1.0
+    w_crash: float = 20.0
+
+
+_RANGES: dict[str, tuple[float, float]] = {
+    "start_distance": (0.2, 2.5),
+    "reset_noise_scale": (0.0, 10.0),
+    "max_episode_seconds": (0.1, 600.0),
+    "hold_seconds": (0.0, 60.0),
+}
+
+
+def check_task_value(name: str, value: float) -> float:
+    """Validate one TaskConfig override; raise ValueError naming the allowed range."""
+    lo, hi = _RANGES.get(name, (-math.inf, math.inf))
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    return value
+
+
+def reward_progress(distance_before: float, distance_now: float) -> float:
+    """Potential-based: metres gained toward the perch point this step."""
+    return distance_before - distance_now
+
+
+def reward_alignment(cos_tilt: float, distance_to_surface: float, length: float, dt: float) -> float:
+    """Body +z along plane +z, counted more the closer the surface (per second)."""
+    return max(cos_tilt, 0.0) * math.exp(-max(distance_to_surface, 0.0) / length) * dt
+
+
+def reward_contact(pads_on_board: np.ndarray, dt: float) -> float:
+    """Fraction of guard pads on the board (per second)."""
+    return float(np.count_nonzero(pads_on_board)) / 4.0 * dt
+
+
+def reward_perched(perched: bool, dt: float) -> float:
+    """Time spent perched (s)."""
+    return dt if perched else 0.0
+
+
+def cost_power(power_w: float, hover_power_w: float, dt: float) -> float:
+    """Energy drawn, in seconds of free-air hover (negative reward): perching that saves power pays."""
+    return -power_w / hover_power_w * dt
+
+
+def cost_crash(crashed: bool) -> float:
+    """One-off penalty on a crash or physics error."""
+    return -1.0 if crashed else 0.0

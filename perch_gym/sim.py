@@ -1,0 +1,442 @@
+"""QuadSim: the MuJoCo model, the vehicle physics at every step, named accessors.
+
+Owns MjModel/MjData, the rotor/ESC state and the target board (a mocap body
+posed by :meth:`QuadSim.set_plane`, so nothing is recompiled at reset). One
+call of :meth:`QuadSim.step` advances one control period: for each physics
+step, ``mj_step1`` (kinematics and the rotor-axis rangefinders), the inner
+control loop, ESC and rotor lag, proximity gains, thrust/torque into the
+rotor actuators, drag into ``xfrc_applied``, power, then ``mj_step2``. That
+loop is compiled (numba) and calls MuJoCo's C API directly. Knows nothing of
+rewards.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from perch_gym import control
+from perch_gym._jit import jit, mj_step1, mj_step2
+from perch_gym.params import ASSETS_DIR, VEHICLE_BODY, VehicleParams, nominal_mass_kg
+from perch_gym.physics import power as power_model
+from perch_gym.physics.proximity import rotor_gain
+from perch_gym.physics.rotor import reaction_torque, step_speed, target_speed, thrust
+from perch_gym.physics.wind import drag_force
+
+SCENE_PATH = ASSETS_DIR / "scene.xml"
+BOARD_HALF_SIZE_M = 0.6  # paper: 120 cm acrylic boards
+
+# Layout of the packed config handed to the compiled step.
+(
+    _KF, _KM, _WMAX, _LAG, _DEADBAND, _DEAD_TIME, _REVERSE, _STOPPED, _RADIUS, _A0, _CEIL_MIN,
+    _GROUND_MIN, _MAX_RATIO, _CEIL_ON, _GROUND_ON, _HALF_RHO_CDA, _WIND, _WIND_Y, _WIND_Z,
+    _EFFICIENCY, _AVIONICS, _MAX_THRUST, _DT,
+) = range(23)
+_CFG_SIZE = 23
+
+# Layout of the compiled step's outputs.
+_OUT_THRUST, _OUT_GAIN, _OUT_COMMAND = 0, 4, 8
+_OUT_POWER, _OUT_ENERGY, _OUT_ERROR = 12, 13, 14
+_OUT_SIZE = 15
+
+# MuJoCo warnings that mean the state can no longer be trusted.
+_INSTABILITY_WARNINGS = np.array(
+    [mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS],
+    dtype=int,
+)
+
+
+def compute_n_substeps(control_dt: float, physics_dt: float) -> int:
+    """Whole number of physics steps per control step; raise if not a multiple."""
+    if not (physics_dt > 0 and math.isfinite(physics_dt) and physics_dt <= 0.01):
+        raise ValueError(f"physics_dt must be in (0, 0.01] s, got {physics_dt!r}")
+    if not (math.isfinite(control_dt) and physics_dt <= control_dt <= 0.1):
+        raise ValueError(f"control_dt must be in [physics_dt, 0.1] s, got {control_dt!r}")
+    n = round(control_dt / physics_dt)
+    if abs(n * physics_dt - control_dt) > 1e-9 * control_dt:
+        raise ValueError(
+            f"control_dt ({control_dt}) must be a whole multiple of physics_dt ({physics_dt})"
+        )
+    return n
+
+
+def plane_rotation(incline_deg: float, yaw_deg: float) -> np.ndarray:
+    """World-from-plane rotation ``Rz(yaw) @ Rx(-incline)``.
+
+    Plane +z points from the free side into the surface: world up at 0 deg
+    (ceiling), horizontal at 90 deg (wall), down at 180 deg (ground). Plane +y
+    points down the slope, plane +x is horizontal.
+    """
+    a, y = math.radians(incline_deg), math.radians(yaw_deg)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)], [0.0, -math.sin(a), math.cos(a)]])
+    rz = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    return rz @ rx
+
+
+def nominal_plane_centre(incline_deg: float) -> np.ndarray:
+    """Board centre (world) for an incline: 1 m above/below a 1 m start, clear of the floor."""
+    a = math.radians(incline_deg)
+    height = max(1.0 + math.cos(a), BOARD_HALF_SIZE_M * math.sin(a)) + 0.01
+    return np.array([0.0, 0.0, height])
+
+
+@jit
+def _control_step(
+    m_ptr, d_ptr, n_substeps, action_type, action, plane_rot, body_rot, qpos, qvel, sensordata,
+    range_up, range_down, ctrl, body_force, rotor_state, cfg, gains, inertia, mixer_inv, out,
+):  # noqa: D417 - compiled kernel; arguments documented in QuadSim.step
+    """Advance ``n_substeps`` physics steps with the vehicle physics in the loop."""
+    commands = np.empty(4)
+    energy = 0.0
+    electrical = cfg[_AVIONICS]
+    out[_OUT_ERROR] = 0.0
+    for _ in range(n_substeps):
+        mj_step1(m_ptr, d_ptr)
+        control.inner_loop(
+            action_type, action, body_rot, qvel[3:6], plane_rot, gains, inertia, mixer_inv,
+            cfg[_MAX_THRUST], cfg[_REVERSE], cfg[_DEADBAND], commands,
+        )
+        electrical = cfg[_AVIONICS]
+        for i in range(4):
+            target = target_speed(commands[i], cfg[_WMAX], cfg[_DEADBAND])
+            omega, left = step_speed(
+                rotor_state[0, i], rotor_state[1, i], target, cfg[_DT], cfg[_LAG], cfg[_DEAD_TIME],
+                cfg[_STOPPED],
+            )
+            rotor_state[0, i] = omega
+            rotor_state[1, i] = left
+            gain = rotor_gain(
+                omega, sensordata[range_up + i], sensordata[range_down + i], cfg[_RADIUS], cfg[_A0],
+                cfg[_CEIL_MIN], cfg[_GROUND_MIN], cfg[_MAX_RATIO], cfg[_CEIL_ON] > 0.5,
+                cfg[_GROUND_ON] > 0.5,
+            )
+            ctrl[i] = thrust(omega, cfg[_KF], cfg[_REVERSE], gain)
+            ctrl[4 + i] = reaction_torque(omega, cfg[_KM])
+            out[_OUT_THRUST + i] = ctrl[i]
+            out[_OUT_GAIN + i] = gain
+            out[_OUT_COMMAND + i] = commands[i]
+            electrical += power_model.shaft_power(omega, cfg[_KM]) / cfg[_EFFICIENCY]
+        drag_force(qvel[0:3], cfg[_WIND : _WIND + 3], cfg[_HALF_RHO_CDA], body_force)
+        mj_step2(m_ptr, d_ptr)
+        energy += electrical * cfg[_DT]
+        if not (np.all(np.isfinite(qpos)) and np.all(np.abs(qvel) < 1e4)):
+            out[_OUT_ERROR] = 1.0
+            break
+    out[_OUT_POWER] = electrical
+    out[_OUT_ENERGY] = energy
+
+
+@jit
+def _plane_state(qpos, qvel, body_rot, plane_rot, centre, out):
+    """Write [position, velocity, plane-from-body rotation (row-major), body rates] (18)."""
+    for i in range(3):
+        p = 0.0
+        v = 0.0
+        for k in range(3):
+            p += plane_rot[k, i] * (qpos[k] - centre[k])
+            v += plane_rot[k, i] * qvel[k]
+        out[i] = p
+        out[3 + i] = v
+        for j in range(3):
+            r = 0.0
+            for k in range(3):
+                r += plane_rot[k, i] * body_rot[3 * k + j]
+            out[6 + 3 * i + j] = r
+        out[15 + i] = qvel[3 + i]
+
+
+class QuadSim:
+    """The quadrotor and the target board in MuJoCo, with rotor/ESC, proximity, power, drag.
+
+    Args:
+        params: vehicle parameters (defaults: ``perch_gym.params``).
+        physics_dt: physics step, s.
+        control_dt: control period, s; a whole multiple of ``physics_dt``.
+        ceiling_effect, ground_effect: switch the proximity effects.
+        mass_kg: total vehicle mass; masses and inertias of the compiled model
+            are scaled from the MJCF's nominal values (None = nominal).
+        gains: inner-loop gains.
+    """
+
+    def __init__(
+        self,
+        params: VehicleParams | None = None,
+        *,
+        physics_dt: float = 0.002,
+        control_dt: float = 0.01,
+        ceiling_effect: bool = True,
+        ground_effect: bool = True,
+        mass_kg: float | None = None,
+        gains: control.ControllerGains | None = None,
+    ) -> None:
+        self.n_substeps = compute_n_substeps(control_dt, physics_dt)
+        self.physics_dt, self.control_dt = physics_dt, control_dt
+        self.ceiling_effect, self.ground_effect = bool(ceiling_effect), bool(ground_effect)
+        self.gains = gains or control.ControllerGains()
+        self.model = mujoco.MjModel.from_xml_path(str(SCENE_PATH))
+        self.model.opt.timestep = physics_dt
+        self.data = mujoco.MjData(self.model)
+        self._lookup_names()
+        self._nominal_mass = float(self.model.body_mass[self.body_id])
+        self._nominal_inertia = self.model.body_inertia[self.body_id].copy()
+        self.rotor_state = np.zeros((2, 4))  # [speed rad/s; reversal time left s]
+        self._out = np.zeros(_OUT_SIZE)
+        self._action = np.zeros(4)
+        self._wind = np.zeros(3)
+        self.plane_rot = np.eye(3)
+        self.plane_centre = np.zeros(3)
+        self.incline_deg = 0.0
+        self.energy_j = 0.0
+        self._warnings_seen = 0
+        self.set_params(params or VehicleParams(), mass_kg=mass_kg)
+
+    # ----------------------------------------------------------------- set-up
+    def _lookup_names(self) -> None:
+        m = self.model
+
+        def ids(kind: mujoco.mjtObj, names: list[str]) -> np.ndarray:
+            found = [mujoco.mj_name2id(m, kind, n) for n in names]
+            missing = [n for n, i in zip(names, found) if i < 0]
+            if missing:
+                raise RuntimeError(f"model lacks {kind.name} {missing}")
+            return np.array(found)
+
+        obj = mujoco.mjtObj
+        self.body_id = int(ids(obj.mjOBJ_BODY, [VEHICLE_BODY])[0])
+        self.board_body_id = int(ids(obj.mjOBJ_BODY, ["board"])[0])
+        self.board_mocap_id = int(m.body_mocapid[self.board_body_id])
+        self.board_geom_id = int(ids(obj.mjOBJ_GEOM, ["board"])[0])
+        self.pad_geom_ids = ids(obj.mjOBJ_GEOM, [f"guard{i}" for i in range(4)])
+        self.rotor_site_ids = ids(obj.mjOBJ_SITE, [f"rotor{i}" for i in range(4)])
+        up = ids(obj.mjOBJ_SENSOR, [f"range{i}_up" for i in range(4)])
+        down = ids(obj.mjOBJ_SENSOR, [f"range{i}_down" for i in range(4)])
+        self._range_up, self._range_down = int(m.sensor_adr[up[0]]), int(m.sensor_adr[down[0]])
+        if not (np.all(np.diff(m.sensor_adr[up]) == 1) and np.all(np.diff(m.sensor_adr[down]) == 1)):
+            raise RuntimeError("rangefinders must be declared in rotor order")
+        thrust_ids = ids(obj.mjOBJ_ACTUATOR, [f"thrust{i}" for i in range(4)])
+        spin_ids = ids(obj.mjOBJ_ACTUATOR, [f"spin{i}" for i in range(4)])
+        if not (np.array_equal(thrust_ids, np.arange(4)) and np.array_equal(spin_ids, np.arange(4, 8))):
+            raise RuntimeError("actuators must be thrust0..3 then spin0..3")
+        self.yaw_sign = m.actuator_gear[spin_ids, 5].copy()
+        # Geoms that may touch nothing but the board (every other one crashes).
+        self.vehicle_geom = m.geom_bodyid == self.body_id
+        self.is_pad = np.zeros(m.ngeom, dtype=bool)
+        self.is_pad[self.pad_geom_ids] = True
+        self.pad_index = np.full(m.ngeom, -1)
+        self.pad_index[self.pad_geom_ids] = np.arange(4)
+        # Views into MjData (their memory never moves).
+        d = self.data
+        self._body_rot = d.xmat[self.body_id]
+        self._body_force = d.xfrc_applied[self.body_id]
+
+    def set_params(
+        self, params: VehicleParams, *, mass_kg: float | None = None, inertia_scale: float = 1.0
+    ) -> None:
+        """Apply vehicle parameters (and a mass/inertia change) to the compiled model."""
+        self.params = params
+        m = self.model
+        mass = self._nominal_mass if mass_kg is None else float(mass_kg)
+        m.body_mass[self.body_id] = mass
+        m.body_inertia[self.body_id] = self._nominal_inertia * (mass / self._nominal_mass) * inertia_scale
+        m.geom_friction[self.pad_geom_ids, 0] = params.contact.pad_friction
+        mujoco.mj_setConst(m, self.data)
+        self.mass_kg = mass
+        self.inertia = m.body_inertia[self.body_id].copy()
+        rotor = params.rotor
+        self.efficiency = params.power.efficiency or power_model.calibrated_efficiency(
+            rotor, params.power, nominal_mass_kg()
+        )
+        self.hover_power_w = power_model.hover_power(rotor, params.power, mass, self.efficiency)
+        site_xy = m.site_pos[self.rotor_site_ids, :2] - m.body_ipos[self.body_id, :2]
+        self.mixer = control.mixer_matrix(site_xy, self.yaw_sign, rotor.torque_to_thrust)
+        self._mixer_inv = np.linalg.inv(self.mixer)
+        self._gains = self.gains.as_array()
+        self._cfg = self._pack_config()
+
+    def _pack_config(self) -> np.ndarray:
+        r, p, d = self.params.rotor, self.params.proximity, self.params.drag
+        cfg = np.zeros(_CFG_SIZE)
+        cfg[_KF], cfg[_KM], cfg[_WMAX] = r.thrust_coeff, r.torque_coeff, r.max_speed_rad_s
+        cfg[_LAG] = math.exp(-self.physics_dt / r.motor_time_constant_s)
+        cfg[_DEADBAND], cfg[_DEAD_TIME], cfg[_REVERSE] = r.deadband, r.reversal_dead_time_s, r.reverse_thrust_ratio
+        cfg[_STOPPED] = r.stopped_speed_ratio * r.max_speed_rad_s
+        cfg[_RADIUS], cfg[_A0] = r.prop_radius_m, p.ceiling_a0
+        cfg[_CEIL_MIN], cfg[_GROUND_MIN], cfg[_MAX_RATIO] = p.ceiling_min_h_ratio, p.ground_min_h_ratio, p.max_h_ratio
+        cfg[_CEIL_ON], cfg[_GROUND_ON] = float(self.ceiling_effect), float(self.ground_effect)
+        cfg[_HALF_RHO_CDA] = 0.5 * d.air_density * d.drag_area_m2
+        cfg[_WIND : _WIND + 3] = self._wind
+        cfg[_EFFICIENCY], cfg[_AVIONICS] = self.efficiency, self.params.power.avionics_power_w
+        cfg[_MAX_THRUST], cfg[_DT] = r.max_thrust_n, self.physics_dt
+        return cfg
+
+    def set_wind(self, wind_world: np.ndarray) -> None:
+        """Uniform wind velocity (m/s, world frame) for the drag model."""
+        self._wind = np.asarray(wind_world, dtype=np.float64).copy()
+        self._cfg[_WIND : _WIND + 3] = self._wind
+
+    def set_plane(self, incline_deg: float, yaw_deg: float = 0.0, offset: np.ndarray | None = None) -> None:
+        """Pose the target board: incline (0 ceiling .. 180 ground), yaw, world offset (m)."""
+        self.incline_deg = float(incline_deg)
+        self.plane_rot = plane_rotation(incline_deg, yaw_deg)
+        self.plane_centre = nominal_plane_centre(incline_deg) + (0.0 if offset is None else np.asarray(offset))
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self.plane_rot.reshape(9))
+        self.data.mocap_pos[self.board_mocap_id] = self.plane_centre
+        self.data.mocap_quat[self.board_mocap_id] = quat
+
+    def reset(
+        self,
+        position: np.ndarray,
+        quat: np.ndarray,
+        velocity: np.ndarray | None = None,
+        body_rates: np.ndarray | None = None,
+        rotor_speed: np.ndarray | float | None = None,
+    ) -> None:
+        """Place the vehicle (world frame; quaternion w, x, y, z) and its rotors.
+
+        ``rotor_speed`` defaults to the free-air hover speed of this vehicle.
+        """
+        d = self.data
+        mocap_pos, mocap_quat = d.mocap_pos.copy(), d.mocap_quat.copy()
+        mujoco.mj_resetData(self.model, d)
+        d.mocap_pos[:], d.mocap_quat[:] = mocap_pos, mocap_quat
+        d.qpos[:3], d.qpos[3:7] = position, np.asarray(quat) / np.linalg.norm(quat)
+        d.qvel[:3] = 0.0 if velocity is None else velocity
+        d.qvel[3:6] = 0.0 if body_rates is None else body_rates
+        if rotor_speed is None:
+            rotor_speed = power_model.hover_speed(self.params.rotor, self.mass_kg)
+        self.rotor_state[0] = rotor_speed
+        self.rotor_state[1] = 0.0
+        self.energy_j = 0.0
+        self._warnings_seen = 0
+        self._out[:] = 0.0
+        self._out[_OUT_GAIN : _OUT_GAIN + 4] = 1.0
+        self._out[_OUT_POWER] = self.params.power.avionics_power_w + sum(
+            power_model.shaft_power(w, self.params.rotor.torque_coeff) for w in self.rotor_state[0]
+        ) / self.efficiency
+        mujoco.mj_forward(self.model, d)
+
+    # ------------------------------------------------------------------- step
+    def step(self, action: np.ndarray, action_type: int) -> bool:
+        """Advance one control period under ``action`` (in [-1, 1]^4, already clipped).
+
+        Args:
+            action: rates/attitude/motors action (see ``control.inner_loop``).
+            action_type: index into ``control.ACTION_TYPES``.
+
+        Returns:
+            True if the simulation diverged (non-finite or runaway state, or a
+            MuJoCo instability warning); the state is then not to be trusted.
+        """
+        d = self.data
+        self._action[:] = action
+        _control_step(
+            self.model._address, d._address, self.n_substeps, action_type, self._action,
+            self.plane_rot, self._body_rot, d.qpos, d.qvel, d.sensordata, self._range_up,
+            self._range_down, d.ctrl, self._body_force, self.rotor_state, self._cfg, self._gains,
+            self.inertia, self._mixer_inv, self._out,
+        )
+        self.energy_j += self._out[_OUT_ENERGY]
+        warnings = int(d.warning.number[_INSTABILITY_WARNINGS].sum())
+        unstable = warnings != self._warnings_seen
+        self._warnings_seen = warnings
+        return bool(self._out[_OUT_ERROR]) or unstable
+
+    # -------------------------------------------------------------- accessors
+    @property
+    def time_s(self) -> float:
+        """Simulated time since reset, s."""
+        return float(self.data.time)
+
+    def thrust_n(self) -> np.ndarray:
+        """Signed rotor thrusts (N) applied in the last physics step."""
+        return self._out[_OUT_THRUST : _OUT_THRUST + 4].copy()
+
+    def proximity_gain(self) -> np.ndarray:
+        """Thrust gains from ceiling/ground effect in the last physics step."""
+        return self._out[_OUT_GAIN : _OUT_GAIN + 4].copy()
+
+    def motor_commands(self) -> np.ndarray:
+        """Motor commands in [-1, 1] of the last physics step."""
+        return self._out[_OUT_COMMAND : _OUT_COMMAND + 4].copy()
+
+    def rotor_speed(self) -> np.ndarray:
+        """Signed rotor speeds, rad/s."""
+        return self.rotor_state[0].copy()
+
+    def power_w(self) -> float:
+        """Electrical power of the last physics step, W."""
+        return float(self._out[_OUT_POWER])
+
+    def rotor_positions(self) -> np.ndarray:
+        """World positions of the four rotor disk centres, (4, 3) m."""
+        return self.data.site_xpos[self.rotor_site_ids].copy()
+
+    def rotor_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (m) from each rotor disk to the nearest surface along body +z and -z (-1: none)."""
+        s = self.data.sensordata
+        return s[self._range_up : self._range_up + 4].copy(), s[self._range_down : self._range_down + 4].copy()
+
+    def body_rotation(self) -> np.ndarray:
+        """World-from-body rotation matrix (3, 3)."""
+        return self._body_rot.reshape(3, 3).copy()
+
+    def plane_frame_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(position, velocity, plane-from-body rotation, body rates) in the plane frame."""
+        state = self.plane_state_vector()
+        return state[0:3], state[3:6], state[6:15].reshape(3, 3), state[15:18]
+
+    def plane_state_vector(self) -> np.ndarray:
+        """The plane-frame state as one new (18,) array: position, velocity, rotation (row-major), rates."""
+        d = self.data
+        state = np.empty(18)
+        _plane_state(d.qpos, d.qvel, self._body_rot, self.plane_rot, self.plane_centre, state)
+        return state
+
+    def contacts(self) -> ContactState:
+        """Classify the current contacts (see :class:`ContactState`)."""
+        d = self.data
+        state = ContactState(np.zeros(4, dtype=bool), False, False)
+        if d.ncon == 0:
+            return state
+        geoms = d.contact.geom[: d.ncon]
+        for g1, g2 in geoms:
+            for mine, other in ((g1, g2), (g2, g1)):
+                if not self.vehicle_geom[mine]:
+                    continue
+                if self.is_pad[mine] and other == self.board_geom_id:
+                    state.pads_on_board[self.pad_index[mine]] = True
+                elif self.is_pad[mine]:
+                    state.pad_elsewhere = True
+                else:
+                    state.body_contact = True
+        return state
+
+    def board_normal_force(self) -> float:
+        """Total normal force (N) of the pads on the board."""
+        d = self.data
+        total, wrench = 0.0, np.zeros(6)
+        for i in range(d.ncon):
+            g1, g2 = d.contact.geom[i]
+            if self.board_geom_id in (g1, g2) and (self.is_pad[g1] or self.is_pad[g2]):
+                mujoco.mj_contactForce(self.model, d, i, wrench)
+                total += wrench[0]
+        return total
+
+
+@dataclasses.dataclass
+class ContactState:
+    """What the vehicle touches now.
+
+    Attributes:
+        pads_on_board: per guard pad, touching the target board.
+        pad_elsewhere: a pad touches something other than the board.
+        body_contact: a vehicle geom other than a pad touches anything.
+    """
+
+    pads_on_board: np.ndarray
+    pad_elsewhere: bool
+    body_contact: bool
