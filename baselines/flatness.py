@@ -69,11 +69,6 @@ def _as_vectors(name: str, value: np.ndarray | list[float]) -> np.ndarray:
     return array
 
 
-def _unit(vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    norm = np.linalg.norm(vectors, axis=-1)
-    return vectors / norm[..., None], norm
-
-
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...i,...i->...", a, b)
 
@@ -254,9 +249,10 @@ def flat_to_state(
         vel = _as_vectors("velocity", velocity)
         force = force + drag_per_mass * vel
         force_dot = jrk + drag_per_mass * acc
-    direction, magnitude = _unit(force)
+    magnitude = np.linalg.norm(force, axis=-1)
     if np.any(magnitude < _THRUST_EPS):
         raise ValueError("acceleration: a + g e_z is zero (free fall); attitude undefined")
+    direction = force / magnitude[..., None]
     z_body = sign * direction
     # d/dt (u / |u|) = (u_dot - n (n . u_dot)) / |u|, n = u / |u|.
     z_dot = sign * (force_dot - direction * _dot(direction, force_dot)[..., None]) / magnitude[..., None]

@@ -45,25 +45,42 @@ _DEPTH_SCALE_M = 0.05
 # --------------------------------------------------------------------------
 
 
-def _falling_factorials(max_order: int, size: int) -> np.ndarray:
-    """``ff[d, m] = m! / (m - d)!`` for ``m >= d``, else 0 (d-th derivative of t^m)."""
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+@functools.lru_cache(maxsize=32)
+def _basis_tables(max_order: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Constant tables for derivative bases (pure, cached, read-only).
+
+    Returns:
+        ``(ff, idx, exponents)``: ``ff[d, m] = m! / (m - d)!`` for m >= d else 0
+        (d-th derivative of t^m), ``idx[d, m] = max(m - d, 0)`` (the exponent of
+        t in it) and ``arange(size)``.
+    """
     ff = np.zeros((max_order + 1, size))
     for d in range(max_order + 1):
         for m in range(d, size):
             ff[d, m] = math.perm(m, d)
-    return ff
-
-
-def _power_index(max_order: int, size: int) -> np.ndarray:
-    """``idx[d, m] = max(m - d, 0)``: the exponent of t in the d-th derivative of t^m."""
-    orders = np.arange(max_order + 1)[:, None]
-    return np.maximum(np.arange(size)[None, :] - orders, 0)
+    idx = np.maximum(np.arange(size)[None, :] - np.arange(max_order + 1)[:, None], 0)
+    return _read_only(ff), _read_only(idx), _read_only(np.arange(size))
 
 
 def _basis(times: np.ndarray, max_order: int, size: int) -> np.ndarray:
     """Derivative basis ``B[..., d, m] = d^d/dt^d t^m`` at ``times`` for d <= max_order."""
-    powers = times[..., None] ** np.arange(size)
-    return _falling_factorials(max_order, size) * powers[..., _power_index(max_order, size)]
+    ff, idx, exponents = _basis_tables(max_order, size)
+    powers = times[..., None] ** exponents
+    return ff * powers[..., idx]
+
+
+@functools.lru_cache(maxsize=4)
+def _effort_tables(s: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(gain, exponent)`` with ``Q[k, l] = gain[k, l] T^exponent[k, l]`` (k, l >= s)."""
+    ks = np.arange(s, 2 * s)
+    factor = np.array([math.perm(k, s) for k in ks], dtype=float)
+    exponent = ks[:, None] + ks[None, :] - 2 * s + 1
+    return _read_only(factor[:, None] * factor[None, :] / exponent), _read_only(exponent)
 
 
 @dataclass(frozen=True)
@@ -209,12 +226,26 @@ class MincoTrajectory:
                 f"waypoints must have shape (3, {pieces - 1}) for {pieces} durations, "
                 f"got {np.shape(waypoints)}"
             )
+        self._setup(_check_state("head", head, s), _check_state("tail", tail, s), waypoints, durations, s)
+
+    @classmethod
+    def _trusted(
+        cls, head: np.ndarray, tail: np.ndarray, waypoints: np.ndarray, durations: np.ndarray, s: int
+    ) -> MincoTrajectory:
+        """Build without input checks (the optimiser's inner loop; inputs already valid)."""
+        traj = cls.__new__(cls)
+        traj._setup(head, tail, waypoints, durations, s)
+        return traj
+
+    def _setup(
+        self, head: np.ndarray, tail: np.ndarray, waypoints: np.ndarray, durations: np.ndarray, s: int
+    ) -> None:
         self._s = s
-        self._head = _check_state("head", head, s)
-        self._tail = _check_state("tail", tail, s)
+        self._head = head
+        self._tail = tail
         self._waypoints = waypoints
         self._durations = durations
-        self._layout = _layout(s, pieces)
+        self._layout = _layout(s, durations.size)
         self._solve()
 
     # ---- construction -----------------------------------------------------
@@ -314,16 +345,22 @@ class MincoTrajectory:
 
     def _effort_matrices(self) -> np.ndarray:
         """``Q[i, k, l]`` (k, l >= s) with ``J_i = sum c_k . c_l Q[i, k, l]``."""
-        s = self._s
-        ks = np.arange(s, 2 * s)
-        gain = np.array([math.perm(k, s) for k in ks], dtype=float)
-        expo = ks[:, None] + ks[None, :] - 2 * s + 1
-        return (gain[:, None] * gain[None, :] / expo) * self._durations[:, None, None] ** expo
+        gain, exponent = _effort_tables(self._s)
+        return gain * self._durations[:, None, None] ** exponent
 
     def control_effort(self) -> float:
         """``J = sum_i integral_0^T_i ||p_i^(s)(t)||^2 dt`` (closed form)."""
-        high = self._coefficients[:, self._s :, :]
-        return float(np.einsum("ikx,ikl,ilx->", high, self._effort_matrices(), high))
+        return self.control_effort_with_gradient()[0]
+
+    def control_effort_with_gradient(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """``(J, dJ/dc, dJ/dT)`` in one pass; see :meth:`control_effort_gradient`."""
+        s = self._s
+        high = self._coefficients[:, s:, :]
+        q_high = np.einsum("ikl,ilx->ikx", self._effort_matrices(), high)
+        grad_c = np.zeros_like(self._coefficients)
+        grad_c[:, s:, :] = 2.0 * q_high
+        grad_t = np.einsum("ix,ix->i", self._end_values[:, s, :], self._end_values[:, s, :])
+        return float(np.einsum("ikx,ikx->", high, q_high)), grad_c, grad_t
 
     def control_effort_gradient(self) -> tuple[np.ndarray, np.ndarray]:
         """Partial gradients of :meth:`control_effort`.
@@ -334,11 +371,7 @@ class MincoTrajectory:
             fixed coefficients (``||p_i^(s)(T_i)||^2``). Feed both to
             :meth:`propagate_gradient` for the total gradient.
         """
-        s = self._s
-        grad_c = np.zeros_like(self._coefficients)
-        high = self._coefficients[:, s:, :]
-        grad_c[:, s:, :] = 2.0 * np.einsum("ikl,ilx->ikx", self._effort_matrices(), high)
-        grad_t = np.sum(self._end_values[:, s, :] ** 2, axis=-1)
+        _, grad_c, grad_t = self.control_effort_with_gradient()
         return grad_c, grad_t
 
     def propagate_gradient(self, grad_coefficients: np.ndarray, grad_durations: np.ndarray) -> MincoGradient:
@@ -568,10 +601,10 @@ class PlannerConfig:
     """
 
     s: int = 3
-    num_pieces: int = 3
-    samples_per_piece: int = 12
+    num_pieces: int = 2
+    samples_per_piece: int = 16
     time_weight: float = 200.0
-    penalty_weight: float = 1e5
+    penalty_weight: float = 1e6
     limit_margin: float = 0.02
     initial_duration_s: float = 1.5
     max_iterations: int = 300
@@ -785,40 +818,40 @@ class PerchPlanner:
         Returns:
             ``(phi (...), grad (..., 4, 3))`` before the penalty weight.
         """
-        pos, vel, acc, jerk = (values[..., d, :] for d in range(4))
-        grad = np.zeros(values.shape[:-2] + (4, 3))
-        # Surface clearance: n . p - (n . centre) + clearance <= 0, in metres.
-        depth = pos @ self._plane_normal - self._surface_offset + self.problem.clearance_m
-        phi, dphi = _cubic(depth / _DEPTH_SCALE_M)
-        grad[..., 0, :] = (dphi / _DEPTH_SCALE_M)[..., None] * self._plane_normal
-        # Speed.
-        g, dg = _cubic((np.sum(vel * vel, axis=-1) - self._speed2) / self._speed2)
-        phi = phi + g
-        grad[..., 1, :] = (2.0 * dg / self._speed2)[..., None] * vel
-        # Thrust magnitude (max and min), on f^2 = |a + g e_z|^2.
+        pos, vel, acc, jerk = values[..., 0, :], values[..., 1, :], values[..., 2, :], values[..., 3, :]
         force = acc + GRAVITY * _E_Z
-        f2 = np.sum(force * force, axis=-1)
-        g_hi, dg_hi = _cubic((f2 - self._thrust_hi2) / self._thrust_hi2)
-        g_lo, dg_lo = _cubic((self._thrust_lo2 - f2) / self._thrust_lo2)
-        phi = phi + g_hi + g_lo
-        d_f2 = dg_hi / self._thrust_hi2 - dg_lo / self._thrust_lo2
-        # Tilt rate^2 = (|j|^2 - (j.u)^2 / f2) / f2.
-        jj = np.sum(jerk * jerk, axis=-1)
-        ju = np.sum(jerk * force, axis=-1)
+        v2 = np.einsum("...x,...x->...", vel, vel)
+        f2 = np.einsum("...x,...x->...", force, force)
+        jj = np.einsum("...x,...x->...", jerk, jerk)
+        ju = np.einsum("...x,...x->...", jerk, force)
         inv = 1.0 / f2
+        # Tilt rate^2 = |d/dt (u / |u|)|^2 = (|j|^2 - (j . u)^2 / f2) / f2.
         rate2 = (jj - ju * ju * inv) * inv
-        g_r, dg_r = _cubic((rate2 - self._rate2) / self._rate2)
-        phi = phi + g_r
-        w_r = dg_r / self._rate2
-        d_jerk = 2.0 * (jerk * inv[..., None] - (ju * inv * inv)[..., None] * force)
-        d_force = (
-            -2.0 * (jj * inv * inv)[..., None] * force
-            - 2.0 * (ju * inv * inv)[..., None] * jerk
-            + 4.0 * (ju * ju * inv**3)[..., None] * force
+        depth = pos @ self._plane_normal - self._surface_offset + self.problem.clearance_m
+        # Normalised violations: clearance, speed, thrust max, thrust min, tilt rate.
+        violation = np.stack(
+            [
+                depth / _DEPTH_SCALE_M,
+                v2 / self._speed2 - 1.0,
+                f2 / self._thrust_hi2 - 1.0,
+                1.0 - f2 / self._thrust_lo2,
+                rate2 / self._rate2 - 1.0,
+            ],
+            axis=-1,
         )
-        grad[..., 2, :] = 2.0 * d_f2[..., None] * force + w_r[..., None] * d_force
-        grad[..., 3, :] = w_r[..., None] * d_jerk
-        return phi, grad
+        phi, dphi = _cubic(violation)
+        d_depth, d_v2, d_hi, d_lo, d_rate2 = np.moveaxis(dphi, -1, 0)
+        d_f2 = d_hi / self._thrust_hi2 - d_lo / self._thrust_lo2
+        w_rate = d_rate2 / self._rate2
+        inv2 = inv * inv
+        grad = np.empty(values.shape[:-2] + (4, 3))
+        grad[..., 0, :] = (d_depth / _DEPTH_SCALE_M)[..., None] * self._plane_normal
+        grad[..., 1, :] = (2.0 * d_v2 / self._speed2)[..., None] * vel
+        coef_force = 2.0 * d_f2 + w_rate * (4.0 * ju * ju * inv2 * inv - 2.0 * jj * inv2)
+        coef_jerk = -2.0 * w_rate * ju * inv2
+        grad[..., 2, :] = coef_force[..., None] * force + coef_jerk[..., None] * jerk
+        grad[..., 3, :] = (2.0 * w_rate * inv)[..., None] * jerk + coef_jerk[..., None] * force
+        return phi.sum(axis=-1), grad
 
     def penalty(self, traj: MincoTrajectory) -> tuple[float, np.ndarray, np.ndarray]:
         """Weighted, time-integrated penalty and its partial gradients.
@@ -848,9 +881,8 @@ class PerchPlanner:
         """Cost and exact gradient at decision ``x`` from ``head`` (3, s)."""
         waypoints, durations, slope, terminal = self._unpack(x)
         tail = self._tail(terminal)
-        traj = MincoTrajectory(head, tail, waypoints, durations, self.config.s)
-        effort = traj.control_effort()
-        grad_c, grad_t = traj.control_effort_gradient()
+        traj = MincoTrajectory._trusted(head, tail, waypoints, durations, self.config.s)
+        effort, grad_c, grad_t = traj.control_effort_with_gradient()
         pen, pen_c, pen_t = self.penalty(traj)
         rho = self.config.time_weight
         total = traj.propagate_gradient(grad_c + pen_c, grad_t + pen_t + rho)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -144,6 +146,7 @@ class PerchEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-_OBS_LIMITS, _OBS_LIMITS, dtype=np.float32)
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
+        self._warned_no_display = False
         self._previous_action = np.zeros(4, dtype=np.float32)
         self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
         self._max_steps = int(round(self.config.max_episode_seconds / self.config.control_dt))
@@ -337,14 +340,16 @@ class PerchEnv(gym.Env):
 
     def _render_human(self) -> None:
         if self._viewer is None:
+            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                # GLFW would abort the whole process without a display: warn once instead.
+                if not self._warned_no_display:
+                    gym.logger.warn("render_mode='human' needs a display; none found, so nothing is shown. "
+                                    "Use render_mode='rgb_array' headless (MUJOCO_GL=egl).")
+                    self._warned_no_display = True
+                return None
             import mujoco.viewer
 
-            try:
-                self._viewer = mujoco.viewer.launch_passive(self.sim.model, self.sim.data)
-            except Exception as error:  # no display, no GLFW
-                raise RuntimeError(
-                    f"render_mode='human' needs a display ({error}); use 'rgb_array' headless"
-                ) from error
+            self._viewer = mujoco.viewer.launch_passive(self.sim.model, self.sim.data)
         self._viewer.sync()
         return None
 

@@ -1,0 +1,46 @@
+"""Shared set-ups for the simulation tests."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from perch_gym.sim import QuadSim
+
+PAD_HEIGHT_M = 0.048  # guard contact surface above the centre of mass (quadrotor.xml)
+ROTOR_HEIGHT_M = 0.03  # rotor disks above the centre of mass (quadrotor.xml)
+
+
+def plane_quat(sim: QuadSim) -> np.ndarray:
+    """Quaternion that puts body +z along the plane's +z (the perched attitude)."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, sim.plane_rot.reshape(9))
+    return quat
+
+
+def place_facing_plane(sim: QuadSim, incline: float, rotor_gap: float, rotor_speed=None) -> None:
+    """Body +z along plane +z with the rotor disks ``rotor_gap`` (m) from the surface."""
+    sim.set_plane(incline)
+    position = sim.plane_centre - sim.plane_rot[:, 2] * (rotor_gap + ROTOR_HEIGHT_M)
+    sim.reset(position, plane_quat(sim), rotor_speed=rotor_speed)
+
+
+def speed_for_command(sim: QuadSim, command: float) -> float:
+    rotor = sim.params.rotor
+    return float(np.sign(command) * rotor.max_speed_rad_s * np.sqrt(abs(command)))
+
+
+def set_perched(sim: QuadSim, incline: float, command: float) -> None:
+    """Pads on the board, rotors already at the speed of ``command``."""
+    sim.set_plane(incline)
+    position = sim.plane_centre - sim.plane_rot[:, 2] * (PAD_HEIGHT_M - 2e-4)
+    sim.reset(position, plane_quat(sim), rotor_speed=speed_for_command(sim, command))
+
+
+def hold_command(sim: QuadSim, command: float, seconds: float) -> list:
+    """Run ``seconds`` at a constant motor command; return per-step (position, pads on board)."""
+    history = []
+    for _ in range(round(seconds / sim.control_dt)):
+        assert not sim.step(np.full(4, command), 2)
+        history.append((sim.plane_frame_state()[0].copy(), sim.contacts().pads_on_board.copy()))
+    return history

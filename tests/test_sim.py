@@ -1,0 +1,159 @@
+"""QuadSim physics against formulas: hover, free fall, proximity by ray casts, reversal, power."""
+
+import math
+
+import numpy as np
+import pytest
+
+from perch_gym.params import GRAVITY, VehicleParams, apply_overrides
+from perch_gym.physics import power, proximity
+from perch_gym.sim import QuadSim, compute_n_substeps
+from tests.helpers import place_facing_plane, speed_for_command
+
+LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def vertical_acceleration(sim, command, seconds=0.5):
+    sim.set_plane(0.0)
+    sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=speed_for_command(sim, command))
+    v0, t0 = sim.data.qvel[2], sim.time_s
+    for _ in range(round(seconds / sim.control_dt)):
+        sim.step(np.full(4, command), 2)
+    return (sim.data.qvel[2] - v0) / (sim.time_s - t0)
+
+
+def test_free_air_hover_thrust_mg_holds():
+    sim = QuadSim()
+    hover = sim.mass_kg * GRAVITY / (4 * sim.params.rotor.max_thrust_n)
+    assert abs(vertical_acceleration(sim, hover)) < 0.01 * GRAVITY  # issue: < 1% g
+    assert sim.thrust_n().sum() == pytest.approx(sim.mass_kg * GRAVITY, rel=1e-3)
+
+
+def test_rotors_off_free_fall():
+    # Drag off so the fall is the pure gravity check (drag is tested separately).
+    sim = QuadSim(apply_overrides(VehicleParams(), {"drag_area_m2": 0.0}))
+    sim.set_plane(0.0)
+    sim.reset(np.array([0.0, 0.0, 1.5]), LEVEL, rotor_speed=0.0)
+    for _ in range(30):
+        sim.step(np.zeros(4), 2)
+    assert sim.data.qvel[2] / sim.time_s == pytest.approx(-GRAVITY, rel=1e-3)
+    assert np.all(sim.thrust_n() == 0.0)
+
+
+def test_drag_slows_a_falling_vehicle():
+    plain, draggy = QuadSim(apply_overrides(VehicleParams(), {"drag_area_m2": 0.0})), QuadSim()
+    for sim in (plain, draggy):
+        sim.set_plane(0.0)
+        sim.reset(np.array([0.0, 0.0, 1.5]), LEVEL, velocity=np.array([0.0, 0.0, -3.0]), rotor_speed=0.0)
+        sim.step(np.zeros(4), 2)
+    expected = 0.5 * 1.225 * 0.03 * 9.0 / draggy.mass_kg  # m/s^2 at 3 m/s
+    dv = (draggy.data.qvel[2] - plain.data.qvel[2]) / draggy.time_s
+    assert dv == pytest.approx(expected, rel=0.05)
+
+
+def _gain_at(incline, h_over_r, ceiling_effect=True, ground_effect=True, reversed_spin=False):
+    # One physics step per call so the gain is the one at the placed distance.
+    sim = QuadSim(physics_dt=0.002, control_dt=0.002, ceiling_effect=ceiling_effect, ground_effect=ground_effect)
+    radius = sim.params.rotor.prop_radius_m
+    speed = -2000.0 if reversed_spin else 2000.0
+    place_facing_plane(sim, incline, h_over_r * radius, rotor_speed=speed)
+    up, _ = sim.rotor_ranges()
+    np.testing.assert_allclose(up, h_over_r * radius, rtol=1e-6, atol=1e-9)  # the ray cast saw the board
+    sim.step(np.full(4, -0.5 if reversed_spin else 0.5), 2)
+    return sim.proximity_gain(), radius
+
+
+@pytest.mark.parametrize("incline", [0.0, 45.0, 90.0])
+@pytest.mark.parametrize("h_over_r", [0.25, 0.5, 1.0, 2.0])
+def test_ceiling_gain_from_ray_casts_any_incline(incline, h_over_r):
+    gain, _ = _gain_at(incline, h_over_r)
+    expected = 0.5 + 0.5 * math.sqrt(1.0 + (1.0 / h_over_r) ** 2 / 8.0)  # a0 = 1
+    np.testing.assert_allclose(gain, expected, rtol=1e-3)  # 1e-3: 2 ms of motion before the cast
+
+
+@pytest.mark.parametrize("incline", [0.0, 45.0, 90.0])
+def test_ceiling_gain_switched_off(incline):
+    gain, _ = _gain_at(incline, 1.0, ceiling_effect=False)
+    np.testing.assert_allclose(gain, 1.0)
+
+
+def test_reversed_spin_sees_the_board_as_ground():
+    # Body +z toward the board but thrust reversed: the board is on the outflow side.
+    gain, _ = _gain_at(45.0, 1.0, reversed_spin=True)
+    np.testing.assert_allclose(gain, 1.0 / (1.0 - (1.0 / 4.0) ** 2), rtol=1e-3)
+    gain_off, _ = _gain_at(45.0, 1.0, ground_effect=False, reversed_spin=True)
+    np.testing.assert_allclose(gain_off, 1.0)
+
+
+def test_ground_effect_over_the_floor():
+    sim = QuadSim(physics_dt=0.002, control_dt=0.002)
+    radius = sim.params.rotor.prop_radius_m
+    sim.set_plane(0.0)
+    floor_top = -0.001  # scene.xml
+    height = floor_top + 2.0 * radius - 0.03  # rotor disks (0.03 m above the CoM) 2 R above the floor
+    sim.reset(np.array([0.0, 0.0, height]), LEVEL, rotor_speed=2000.0)
+    _, down = sim.rotor_ranges()
+    np.testing.assert_allclose(down, 2.0 * radius, rtol=1e-9)
+    sim.step(np.full(4, 0.4), 2)
+    expected = np.array([proximity.ground_gain(h, radius, 0.5, 5.0) for h in down])
+    np.testing.assert_allclose(sim.proximity_gain(), expected, rtol=1e-3)
+    assert np.all(sim.proximity_gain() > 1.015)  # 1/(1 - 1/64) = 1.0159
+
+
+def test_reversal_through_the_sim():
+    """+1 -> -1 in the full sim: no reversed thrust in the dead time, >= 90% by dead time + 3 tau."""
+    sim = QuadSim(physics_dt=0.002, control_dt=0.002)
+    rotor = sim.params.rotor
+    sim.set_plane(0.0)
+    sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=rotor.max_speed_rad_s)
+    steps_dead = round(rotor.reversal_dead_time_s / sim.physics_dt)
+    steps_total = round((rotor.reversal_dead_time_s + 3 * rotor.motor_time_constant_s) / sim.physics_dt)
+    thrust = []
+    for _ in range(steps_total):
+        sim.step(-np.ones(4), 2)
+        thrust.append(sim.thrust_n())
+    thrust = np.array(thrust)
+    assert thrust[:steps_dead].min() >= 0.0
+    assert np.all(thrust[-1] <= -0.9 * rotor.reverse_thrust_ratio * rotor.max_thrust_n * 0.999)
+
+
+def test_free_air_hover_power_is_517_w():
+    sim = QuadSim()
+    hover = sim.mass_kg * GRAVITY / (4 * sim.params.rotor.max_thrust_n)
+    vertical_acceleration(sim, hover, seconds=0.2)
+    assert sim.power_w() == pytest.approx(517.0, rel=0.02)  # paper, PHYSICS.md +-2%
+    assert sim.hover_power_w == pytest.approx(517.0, rel=1e-9)
+
+
+def test_rotors_off_power_is_avionics():
+    sim = QuadSim()
+    sim.set_plane(0.0)
+    sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)
+    sim.step(np.zeros(4), 2)
+    assert sim.power_w() == pytest.approx(sim.params.power.avionics_power_w, abs=1e-12)
+
+
+def test_energy_integrates_power():
+    sim = QuadSim()
+    hover = sim.mass_kg * GRAVITY / (4 * sim.params.rotor.max_thrust_n)
+    vertical_acceleration(sim, hover, seconds=1.0)
+    assert sim.energy_j == pytest.approx(517.0 * 1.0, rel=0.02)
+
+
+def test_mass_override_scales_mass_inertia_and_hover_power():
+    sim = QuadSim(mass_kg=1.3)
+    assert sim.model.body_subtreemass[sim.body_id] == pytest.approx(1.3)
+    np.testing.assert_allclose(sim.inertia, np.array([0.0065, 0.0065, 0.012]) * 1.3 / 1.131, rtol=1e-9)
+    # Power ~ thrust^1.5 at the same drivetrain efficiency.
+    assert sim.hover_power_w == pytest.approx(20.0 + 497.0 * (1.3 / 1.131) ** 1.5, rel=1e-6)
+
+
+def test_hover_speed_formula():
+    rotor = VehicleParams().rotor
+    assert power.hover_speed(rotor, 1.131) == pytest.approx(2005.0, rel=0.01)  # PHYSICS.md ~2,000 rad/s
+
+
+@pytest.mark.parametrize("control_dt, physics_dt", [(0.011, 0.002), (0.01, 0.0), (0.001, 0.002)])
+def test_substeps_must_be_whole(control_dt, physics_dt):
+    with pytest.raises(ValueError, match="dt"):
+        compute_n_substeps(control_dt, physics_dt)
