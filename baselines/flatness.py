@@ -48,6 +48,7 @@ class FlatState:
             body x, y, z in the world frame).
         body_rates: ``(..., 3)`` angular velocity in the body frame
             ``(p, q, r)``, rad/s.
+
     """
 
     thrust: np.ndarray
@@ -85,6 +86,7 @@ def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
 
     Returns:
         ``(..., 4)`` quaternions.
+
     """
     r = np.asarray(rotation, dtype=float)
     if r.shape[-2:] != (3, 3):
@@ -132,6 +134,7 @@ def quaternion_to_rotation(quaternion: np.ndarray) -> np.ndarray:
 
     Returns:
         ``(..., 3, 3)`` rotation matrices.
+
     """
     q = np.asarray(quaternion, dtype=float)
     if q.ndim == 0 or q.shape[-1] != 4:
@@ -153,9 +156,7 @@ def attitude_distance(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     return 2.0 * np.arccos(np.clip(cos_half, 0.0, 1.0))
 
 
-def thrust_acceleration(
-    thrust: np.ndarray, quaternion: np.ndarray, gravity: float = GRAVITY
-) -> np.ndarray:
+def thrust_acceleration(thrust: np.ndarray, quaternion: np.ndarray, gravity: float = GRAVITY) -> np.ndarray:
     """Acceleration produced by a signed thrust at an attitude (the inverse map).
 
     Args:
@@ -165,6 +166,7 @@ def thrust_acceleration(
 
     Returns:
         ``(..., 3)`` world acceleration ``thrust * z_body - g e_z`` (drag-free).
+
     """
     z_body = quaternion_to_rotation(quaternion)[..., :, 2]
     acc = np.asarray(thrust, dtype=float)[..., None] * z_body
@@ -189,9 +191,7 @@ def _frame_from_heading(z_body: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray
     return x_body, y_body, heading, lateral, regular, y_norm, x_alt_norm
 
 
-def _yaw_body_rate(
-    frame: tuple[np.ndarray, ...], z_dot: np.ndarray, yaw_rate: np.ndarray
-) -> np.ndarray:
+def _yaw_body_rate(frame: tuple[np.ndarray, ...], z_dot: np.ndarray, yaw_rate: np.ndarray) -> np.ndarray:
     """Body rate r from the derivative of the heading construction."""
     x_body, y_body, heading, lateral, regular, y_norm, x_alt_norm = frame
     # Regular: r = [psi_dot (lateral . y) - z_dot . (heading x x)] / |z x heading|.
@@ -237,6 +237,7 @@ def flat_to_state(
         ValueError: on wrong shapes, a sign other than +-1, a missing velocity
             with non-zero drag, or a free-fall sample (``|u| ~ 0``), where the
             attitude is undefined.
+
     """
     sign = _check_sign(thrust_sign)
     acc = _as_vectors("acceleration", acceleration)
@@ -281,7 +282,7 @@ def both_solutions(
     yaw_rate: np.ndarray | float = 0.0,
     **kwargs: float,
 ) -> tuple[FlatState, FlatState]:
-    """The positive-thrust and the reversed-thrust solutions, in that order.
+    """Return the positive-thrust and the reversed-thrust solutions, in that order.
 
     Args:
         acceleration: ``(..., 3)`` world acceleration, m/s^2.
@@ -292,6 +293,7 @@ def both_solutions(
 
     Returns:
         ``(positive, negative)``.
+
     """
     positive = flat_to_state(acceleration, jerk, yaw, yaw_rate, thrust_sign=1, **kwargs)
     negative = flat_to_state(acceleration, jerk, yaw, yaw_rate, thrust_sign=-1, **kwargs)
@@ -306,7 +308,7 @@ def closest_solution(
     yaw_rate: np.ndarray | float = 0.0,
     **kwargs: float,
 ) -> tuple[FlatState, np.ndarray]:
-    """The solution whose attitude is closer to the current one (paper Sec. II-A).
+    """Pick the solution whose attitude is closer to the current one (paper Sec. II-A).
 
     Closeness is the rotation angle between attitudes; ties go to the
     positive solution. Choosing the nearer attitude avoids needless flips.
@@ -322,6 +324,7 @@ def closest_solution(
     Returns:
         ``(state, sign)``: the chosen :class:`FlatState` and the ``(...)``
         integer array of chosen thrust signs (+1 or -1).
+
     """
     positive, negative = both_solutions(acceleration, jerk, yaw, yaw_rate, **kwargs)
     current = np.asarray(current_quaternion, dtype=float)

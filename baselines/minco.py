@@ -33,6 +33,7 @@ from scipy.linalg import lapack
 from scipy.optimize import minimize
 
 from baselines import flatness
+from perch_gym.frames import plane_rotation
 from perch_gym.params import GRAVITY, RotorParams
 
 _E_Z = np.array([0.0, 0.0, 1.0])
@@ -58,6 +59,7 @@ def _basis_tables(max_order: int, size: int) -> tuple[np.ndarray, np.ndarray, np
         ``(ff, idx, exponents)``: ``ff[d, m] = m! / (m - d)!`` for m >= d else 0
         (d-th derivative of t^m), ``idx[d, m] = max(m - d, 0)`` (the exponent of
         t in it) and ``arange(size)``.
+
     """
     ff = np.zeros((max_order + 1, size))
     for d in range(max_order + 1):
@@ -68,7 +70,7 @@ def _basis_tables(max_order: int, size: int) -> tuple[np.ndarray, np.ndarray, np
 
 
 def _basis(times: np.ndarray, max_order: int, size: int) -> np.ndarray:
-    """Derivative basis ``B[..., d, m] = d^d/dt^d t^m`` at ``times`` for d <= max_order."""
+    """Return the basis ``B[..., d, m] = d^d/dt^d t^m`` at ``times`` for d <= max_order."""
     ff, idx, exponents = _basis_tables(max_order, size)
     powers = times[..., None] ** exponents
     return ff * powers[..., idx]
@@ -172,6 +174,7 @@ class MincoGradient(NamedTuple):
         waypoints: ``(3, N - 1)``.
         tail: ``(3, s)``.
         durations: ``(N,)`` (total derivative: through the coefficients and direct).
+
     """
 
     head: np.ndarray
@@ -202,6 +205,7 @@ class MincoTrajectory:
     Raises:
         ValueError: on s not in {3, 4}, wrong shapes, non-finite values or a
             non-positive duration.
+
     """
 
     def __init__(
@@ -220,7 +224,9 @@ class MincoTrajectory:
         if not np.all(np.isfinite(durations)) or np.any(durations <= 0.0):
             raise ValueError(f"durations must all be finite and > 0 s, got {durations}")
         pieces = durations.size
-        waypoints = np.asarray(waypoints, dtype=float).reshape(3, -1) if np.size(waypoints) else np.zeros((3, 0))
+        waypoints = (
+            np.asarray(waypoints, dtype=float).reshape(3, -1) if np.size(waypoints) else np.zeros((3, 0))
+        )
         if waypoints.shape != (3, pieces - 1):
             raise ValueError(
                 f"waypoints must have shape (3, {pieces - 1}) for {pieces} durations, "
@@ -312,7 +318,7 @@ class MincoTrajectory:
     # ---- evaluation -----------------------------------------------------------
 
     def evaluate(self, t: np.ndarray | float, order: int = 0) -> np.ndarray:
-        """The ``order``-th derivative at times ``t``.
+        """Evaluate the ``order``-th derivative at times ``t``.
 
         Args:
             t: time(s) in ``[0, duration]``, s; any shape.
@@ -323,6 +329,7 @@ class MincoTrajectory:
 
         Raises:
             ValueError: for a negative order or a time outside the trajectory.
+
         """
         if order < 0:
             raise ValueError(f"order must be >= 0, got {order}")
@@ -370,6 +377,7 @@ class MincoTrajectory:
             at fixed durations, and ``(N,)`` with respect to the durations at
             fixed coefficients (``||p_i^(s)(T_i)||^2``). Feed both to
             :meth:`propagate_gradient` for the total gradient.
+
         """
         _, grad_c, grad_t = self.control_effort_with_gradient()
         return grad_c, grad_t
@@ -389,15 +397,20 @@ class MincoTrajectory:
 
         Returns:
             The total :class:`MincoGradient`.
+
         """
         lay, size = self._layout, 2 * self._s
         grad_c = np.asarray(grad_coefficients, dtype=float)
         if grad_c.shape != self._coefficients.shape:
-            raise ValueError(f"grad_coefficients must have shape {self._coefficients.shape}, got {grad_c.shape}")
+            raise ValueError(
+                f"grad_coefficients must have shape {self._coefficients.shape}, got {grad_c.shape}"
+            )
         grad_t = np.asarray(grad_durations, dtype=float)
         if grad_t.shape != (lay.pieces,):
             raise ValueError(f"grad_durations must have shape ({lay.pieces},), got {grad_t.shape}")
-        adjoint, _ = lapack.dgbtrs(self._lu, lay.kl, lay.ku, grad_c.reshape(size * lay.pieces, 3), self._piv, trans=1)
+        adjoint, _ = lapack.dgbtrs(
+            self._lu, lay.kl, lay.ku, grad_c.reshape(size * lay.pieces, 3), self._piv, trans=1
+        )
         next_derivative = self._end_values[lay.end_piece, lay.end_order + 1]
         through_system = np.einsum("rx,rx->r", adjoint[lay.end_rows], next_derivative)
         total_t = grad_t - np.bincount(lay.end_piece, weights=through_system, minlength=lay.pieces)
@@ -409,7 +422,7 @@ class MincoTrajectory:
         )
 
     def grid(self, samples_per_piece: int, max_order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Derivatives on a uniform grid of ``samples_per_piece + 1`` points per piece.
+        """Evaluate derivatives on a uniform grid of ``samples_per_piece + 1`` points per piece.
 
         Args:
             samples_per_piece: K; sample j of piece i is at local time ``j T_i / K``.
@@ -418,6 +431,7 @@ class MincoTrajectory:
         Returns:
             ``(basis, values, fractions)``: basis ``(N, K+1, max_order+1, 2s)``,
             values ``(N, K+1, max_order+1, 3)``, fractions ``(K+1,)`` = j / K.
+
         """
         if samples_per_piece < 1:
             raise ValueError(f"samples_per_piece must be >= 1, got {samples_per_piece}")
@@ -433,18 +447,6 @@ class MincoTrajectory:
 # --------------------------------------------------------------------------
 
 
-def plane_rotation(incline_deg: float, yaw_deg: float = 0.0) -> np.ndarray:
-    """Plane-to-world rotation ``Rz(yaw) @ Rx(-incline)`` (DESIGN.md frames).
-
-    Columns: plane x (along the surface, world x for yaw 0), plane y (down the
-    slope), plane z (from the free side into the surface).
-    """
-    a, y = math.radians(incline_deg), math.radians(yaw_deg)
-    rot_x = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)], [0.0, -math.sin(a), math.cos(a)]])
-    rot_z = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
-    return rot_z @ rot_x
-
-
 @dataclass(frozen=True)
 class PerchLimits:
     """Kinematic limits enforced (as penalties) along the perching trajectory.
@@ -457,6 +459,7 @@ class PerchLimits:
             at full command over the mass (reverse ratio applied in case c).
         max_tilt_rate_rad_s: bound on the tilt rate ``||(p, q)||`` = the rate of
             the thrust axis, rad/s.
+
     """
 
     max_speed_m_s: float = 3.0
@@ -498,6 +501,7 @@ class PerchProblem:
             (read from the MJCF, resolved only when needed).
         limits: the :class:`PerchLimits`.
         rotor: rotor parameters (for the maximum thrust).
+
     """
 
     incline_deg: float
@@ -526,9 +530,13 @@ class PerchProblem:
             )
         if not (math.isfinite(self.fall_reserve_m) and 0.0 <= self.fall_reserve_m <= 5.0):
             raise ValueError(f"fall_reserve_m must be in [0, 5] m, got {self.fall_reserve_m!r}")
-        if not (math.isfinite(self.max_terminal_normal_speed_m_s) and 0.0 <= self.max_terminal_normal_speed_m_s <= 10.0):
+        if not (
+            math.isfinite(self.max_terminal_normal_speed_m_s)
+            and 0.0 <= self.max_terminal_normal_speed_m_s <= 10.0
+        ):
             raise ValueError(
-                f"max_terminal_normal_speed_m_s must be in [0, 10] m/s, got {self.max_terminal_normal_speed_m_s!r}"
+                "max_terminal_normal_speed_m_s must be in [0, 10] m/s, "
+                f"got {self.max_terminal_normal_speed_m_s!r}"
             )
         if self.mass_kg is not None and not (0.2 <= self.mass_kg <= 5.0):
             raise ValueError(f"mass_kg must be in [0.2, 5.0], got {self.mass_kg!r}")
@@ -566,7 +574,9 @@ class PerchProblem:
 
     def end_position(self) -> np.ndarray:
         """Trajectory end point, world frame, m."""
-        shift = np.array([0.0, -self.fall_reserve_m * math.sin(math.radians(self.incline_deg)), -self.standoff_m])
+        shift = np.array(
+            [0.0, -self.fall_reserve_m * math.sin(math.radians(self.incline_deg)), -self.standoff_m]
+        )
         return np.asarray(self.plane_centre, dtype=float) + self.rotation @ shift
 
     def max_thrust(self) -> float:
@@ -597,7 +607,10 @@ class PlannerConfig:
         initial_duration_s: total duration of the cold-start guess, s.
         max_iterations: L-BFGS iteration cap.
         gradient_tolerance: L-BFGS projected-gradient tolerance.
-        cost_tolerance: L-BFGS relative cost-decrease tolerance.
+        cost_tolerance: L-BFGS relative cost-decrease tolerance (cold start).
+        warm_cost_tolerance: the same for warm starts, which begin near the
+            optimum and need less polishing.
+
     """
 
     s: int = 3
@@ -610,6 +623,7 @@ class PlannerConfig:
     max_iterations: int = 300
     gradient_tolerance: float = 1e-5
     cost_tolerance: float = 1e-10
+    warm_cost_tolerance: float = 1e-7
 
     def __post_init__(self) -> None:
         if self.s not in (3, 4):
@@ -660,6 +674,7 @@ class PlanSample(NamedTuple):
         thrust: signed mass-normalised collective thrust along body +z, m/s^2.
         quaternion: attitude ``(w, x, y, z)``, body to world.
         body_rates: ``(p, q, r)``, rad/s.
+
     """
 
     p: np.ndarray
@@ -683,6 +698,7 @@ class PerchPlan:
         iterations: L-BFGS iterations used.
         solve_time_s: wall time of the optimisation, s.
         converged: the optimiser's success flag.
+
     """
 
     trajectory: MincoTrajectory
@@ -704,7 +720,7 @@ class PerchPlan:
         return self.problem.thrust_sign
 
     def sample(self, t: np.ndarray | float) -> PlanSample:
-        """References at time(s) t, s; clamped to ``[0, duration]``.
+        """Return the references at time(s) t, s; clamped to ``[0, duration]``.
 
         Args:
             t: scalar or array of times.
@@ -716,6 +732,7 @@ class PerchPlan:
             reversed solution throughout (negative thrust, body +z along
             ``-(a + g e_z)``); the tracking controller's two-solution choice
             (:func:`baselines.flatness.closest_solution`) decides when to flip.
+
         """
         times = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
         p, v, a, j = (self.trajectory.evaluate(times, order) for order in range(4))
@@ -741,6 +758,7 @@ class PerchPlanner:
     Args:
         problem: the perching problem.
         config: optimiser settings (defaults: :class:`PlannerConfig`).
+
     """
 
     def __init__(self, problem: PerchProblem, config: PlannerConfig | None = None) -> None:
@@ -802,7 +820,7 @@ class PerchPlanner:
         return tail
 
     def trajectory(self, x: np.ndarray, head: np.ndarray) -> MincoTrajectory:
-        """The MINCO trajectory for decision ``x`` from ``head`` (3, s)."""
+        """Build the MINCO trajectory for decision ``x`` from ``head`` (3, s)."""
         waypoints, durations, _, terminal = self._unpack(np.asarray(x, dtype=float))
         tail = self._tail(terminal)
         return MincoTrajectory(head, tail, waypoints, durations, self.config.s)
@@ -817,6 +835,7 @@ class PerchPlanner:
 
         Returns:
             ``(phi (...), grad (..., 4, 3))`` before the penalty weight.
+
         """
         pos, vel, acc, jerk = values[..., 0, :], values[..., 1, :], values[..., 2, :], values[..., 3, :]
         force = acc + GRAVITY * _E_Z
@@ -859,6 +878,7 @@ class PerchPlanner:
         Returns:
             ``(P, dP/dc (N, 2s, 3), dP/dT (N,))`` (partials, for
             :meth:`MincoTrajectory.propagate_gradient`).
+
         """
         k = self.config.samples_per_piece
         basis, values, fractions = traj.grid(k, 4)
@@ -909,6 +929,7 @@ class PerchPlanner:
 
         Returns:
             The :class:`PerchPlan`.
+
         """
         head = self._head(start)
         if warm_start is not None:
@@ -928,7 +949,7 @@ class PerchPlanner:
             options={
                 "maxiter": self.config.max_iterations,
                 "gtol": self.config.gradient_tolerance,
-                "ftol": self.config.cost_tolerance,
+                "ftol": self.config.cost_tolerance if warm_start is None else self.config.warm_cost_tolerance,
                 "maxcor": 10,
             },
         )
@@ -958,5 +979,5 @@ def plan_perch(
     start: np.ndarray | None = None,
     warm_start: PerchPlan | None = None,
 ) -> PerchPlan:
-    """Convenience wrapper: ``PerchPlanner(problem, config).plan(start, warm_start)``."""
+    """Plan once: ``PerchPlanner(problem, config).plan(start, warm_start)``."""
     return PerchPlanner(problem, config).plan(start, warm_start)

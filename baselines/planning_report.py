@@ -23,16 +23,21 @@ _WARM_PERTURBATION_M = 0.02
 
 
 def paper_problems(mass_kg: float | None = None) -> dict[str, PerchProblem]:
-    """The paper's three example problems, keyed ``"wall_90"``, ``"slope_45"``, ``"slope_135"``.
+    """Return the paper's three example problems, keyed ``"wall_90"``, ``"slope_45"``, ``"slope_135"``.
 
     Args:
         mass_kg: vehicle mass, kg; None = the MJCF's nominal mass.
+
     """
     names = ("wall_90", "slope_45", "slope_135")
-    return {name: PerchProblem(incline_deg=inc, mass_kg=mass_kg) for name, inc in zip(names, PAPER_INCLINES_DEG)}
+    return {
+        name: PerchProblem(incline_deg=inc, mass_kg=mass_kg) for name, inc in zip(names, PAPER_INCLINES_DEG)
+    }
 
 
-def _time_ms(planner: PerchPlanner, start: np.ndarray | None, warm: PerchPlan | None) -> tuple[float, PerchPlan]:
+def _time_ms(
+    planner: PerchPlanner, start: np.ndarray | None, warm: PerchPlan | None
+) -> tuple[float, PerchPlan]:
     began = time.perf_counter()
     plan = planner.plan(start=start, warm_start=warm)
     return 1e3 * (time.perf_counter() - began), plan
@@ -63,6 +68,7 @@ def planning_timings(
     Returns:
         ``{case: {"cold": {"median_ms", "max_ms"}, "warm": {...},
         "iterations": {"cold_median", "warm_median"}}}``.
+
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
@@ -142,6 +148,7 @@ def write_case_plots(
 
     Returns:
         The written paths, ``plan_<case>.png``.
+
     """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

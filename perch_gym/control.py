@@ -37,7 +37,13 @@ class ControllerGains:
     def as_array(self) -> np.ndarray:
         """Packed for the compiled inner loop (layout: see ``inner_loop``)."""
         return np.array(
-            [self.attitude_gain, *self.rate_gain, *self.max_rate_rad_s, self.max_roll_rad, self.max_pitch_rad],
+            [
+                self.attitude_gain,
+                *self.rate_gain,
+                *self.max_rate_rad_s,
+                self.max_roll_rad,
+                self.max_pitch_rad,
+            ],
             dtype=np.float64,
         )
 
@@ -50,10 +56,11 @@ def mixer_matrix(rotor_xy: np.ndarray, yaw_sign: np.ndarray, torque_to_thrust: f
         yaw_sign: (4,) sign of each rotor's yaw reaction torque per unit
             positive thrust (the MJCF's spin actuator gear).
         torque_to_thrust: k_m / k_f, m.
+
     """
-    return np.vstack(
-        [np.ones(4), rotor_xy[:, 1], -rotor_xy[:, 0], yaw_sign * torque_to_thrust]
-    ).astype(np.float64)
+    return np.vstack([np.ones(4), rotor_xy[:, 1], -rotor_xy[:, 0], yaw_sign * torque_to_thrust]).astype(
+        np.float64
+    )
 
 
 @jit
@@ -193,9 +200,7 @@ def inner_loop(
     allocate(action[0], torque, mixer_inv, max_thrust, reverse_ratio, deadband, out)
 
 
-def choose_thrust_attitude(
-    thrust_vector: np.ndarray, current_axis: np.ndarray
-) -> tuple[float, np.ndarray]:
+def choose_thrust_attitude(thrust_vector: np.ndarray, current_axis: np.ndarray) -> tuple[float, np.ndarray]:
     """Split a required specific-thrust vector into (signed magnitude, body +z).
 
     Both (|f|, f/|f|) and (-|f|, -f/|f|) produce ``thrust_vector``; return the
@@ -223,6 +228,7 @@ class HoverController:
         target: plane-frame position to hold, m.
         gains: inner-loop gains (for the attitude P gain and rate scaling).
         kp, kd: position loop gains, 1/s^2 and 1/s.
+
     """
 
     def __init__(
@@ -240,8 +246,9 @@ class HoverController:
         self.gains = gains or ControllerGains()
         self.kp, self.kd = kp, kd
 
-    def action(self, position: np.ndarray, velocity: np.ndarray, plane_rot_body: np.ndarray,
-               up_in_plane: np.ndarray) -> np.ndarray:
+    def action(
+        self, position: np.ndarray, velocity: np.ndarray, plane_rot_body: np.ndarray, up_in_plane: np.ndarray
+    ) -> np.ndarray:
         """Rates action [collective, p, q, r] in [-1, 1] (all vectors in the plane frame)."""
         accel = self.kp * (self.target - position) - self.kd * velocity
         thrust_vector = accel + GRAVITY * up_in_plane

@@ -179,16 +179,15 @@ def check_override(name: str, value: Any) -> float:
 
     Raises:
         ValueError: naming the parameter and its allowed range.
+
     """
     if name not in _LIMITS:
-        raise ValueError(
-            f"vehicle: unknown parameter {name!r}; allowed: {', '.join(override_names())}"
-        )
+        raise ValueError(f"vehicle: unknown parameter {name!r}; allowed: {', '.join(override_names())}")
     lo, hi = _LIMITS[name]
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"vehicle[{name!r}] must be a number in [{lo}, {hi}], got {value!r}")
+        raise ValueError(f"vehicle[{name!r}] must be a number in [{lo}, {hi}], got {value!r}") from None
     if not (math.isfinite(value) and lo <= value <= hi):
         raise ValueError(f"vehicle[{name!r}] must be in [{lo}, {hi}], got {value!r}")
     return value

@@ -20,6 +20,7 @@ import numpy as np
 
 from perch_gym import control
 from perch_gym._jit import jit, mj_step1, mj_step2
+from perch_gym.frames import plane_rotation
 from perch_gym.params import ASSETS_DIR, VEHICLE_BODY, VehicleParams, nominal_mass_kg
 from perch_gym.physics import power as power_model
 from perch_gym.physics.proximity import rotor_gain
@@ -31,9 +32,29 @@ BOARD_HALF_SIZE_M = 0.6  # paper: 120 cm acrylic boards
 
 # Layout of the packed config handed to the compiled step.
 (
-    _KF, _KM, _WMAX, _LAG, _DEADBAND, _DEAD_TIME, _REVERSE, _STOPPED, _RADIUS, _A0, _CEIL_MIN,
-    _GROUND_MIN, _MAX_RATIO, _CEIL_ON, _GROUND_ON, _HALF_RHO_CDA, _WIND, _WIND_Y, _WIND_Z,
-    _EFFICIENCY, _AVIONICS, _MAX_THRUST, _DT,
+    _KF,
+    _KM,
+    _WMAX,
+    _LAG,
+    _DEADBAND,
+    _DEAD_TIME,
+    _REVERSE,
+    _STOPPED,
+    _RADIUS,
+    _A0,
+    _CEIL_MIN,
+    _GROUND_MIN,
+    _MAX_RATIO,
+    _CEIL_ON,
+    _GROUND_ON,
+    _HALF_RHO_CDA,
+    _WIND,
+    _WIND_Y,
+    _WIND_Z,
+    _EFFICIENCY,
+    _AVIONICS,
+    _MAX_THRUST,
+    _DT,
 ) = range(23)
 _CFG_SIZE = 23
 
@@ -57,23 +78,8 @@ def compute_n_substeps(control_dt: float, physics_dt: float) -> int:
         raise ValueError(f"control_dt must be in [physics_dt, 0.1] s, got {control_dt!r}")
     n = round(control_dt / physics_dt)
     if abs(n * physics_dt - control_dt) > 1e-9 * control_dt:
-        raise ValueError(
-            f"control_dt ({control_dt}) must be a whole multiple of physics_dt ({physics_dt})"
-        )
+        raise ValueError(f"control_dt ({control_dt}) must be a whole multiple of physics_dt ({physics_dt})")
     return n
-
-
-def plane_rotation(incline_deg: float, yaw_deg: float) -> np.ndarray:
-    """World-from-plane rotation ``Rz(yaw) @ Rx(-incline)``.
-
-    Plane +z points from the free side into the surface: world up at 0 deg
-    (ceiling), horizontal at 90 deg (wall), down at 180 deg (ground). Plane +y
-    points down the slope, plane +x is horizontal.
-    """
-    a, y = math.radians(incline_deg), math.radians(yaw_deg)
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)], [0.0, -math.sin(a), math.cos(a)]])
-    rz = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
-    return rz @ rx
 
 
 def nominal_plane_centre(incline_deg: float) -> np.ndarray:
@@ -85,8 +91,26 @@ def nominal_plane_centre(incline_deg: float) -> np.ndarray:
 
 @jit
 def _control_step(
-    m_ptr, d_ptr, n_substeps, action_type, action, plane_rot, body_rot, qpos, qvel, sensordata,
-    range_up, range_down, ctrl, body_force, rotor_state, cfg, gains, inertia, mixer_inv, out,
+    m_ptr,
+    d_ptr,
+    n_substeps,
+    action_type,
+    action,
+    plane_rot,
+    body_rot,
+    qpos,
+    qvel,
+    sensordata,
+    range_up,
+    range_down,
+    ctrl,
+    body_force,
+    rotor_state,
+    cfg,
+    gains,
+    inertia,
+    mixer_inv,
+    out,
 ):  # noqa: D417 - compiled kernel; arguments documented in QuadSim.step
     """Advance ``n_substeps`` physics steps with the vehicle physics in the loop."""
     commands = np.empty(4)
@@ -96,21 +120,43 @@ def _control_step(
     for _ in range(n_substeps):
         mj_step1(m_ptr, d_ptr)
         control.inner_loop(
-            action_type, action, body_rot, qvel[3:6], plane_rot, gains, inertia, mixer_inv,
-            cfg[_MAX_THRUST], cfg[_REVERSE], cfg[_DEADBAND], commands,
+            action_type,
+            action,
+            body_rot,
+            qvel[3:6],
+            plane_rot,
+            gains,
+            inertia,
+            mixer_inv,
+            cfg[_MAX_THRUST],
+            cfg[_REVERSE],
+            cfg[_DEADBAND],
+            commands,
         )
         electrical = cfg[_AVIONICS]
         for i in range(4):
             target = target_speed(commands[i], cfg[_WMAX], cfg[_DEADBAND])
             omega, left = step_speed(
-                rotor_state[0, i], rotor_state[1, i], target, cfg[_DT], cfg[_LAG], cfg[_DEAD_TIME],
+                rotor_state[0, i],
+                rotor_state[1, i],
+                target,
+                cfg[_DT],
+                cfg[_LAG],
+                cfg[_DEAD_TIME],
                 cfg[_STOPPED],
             )
             rotor_state[0, i] = omega
             rotor_state[1, i] = left
             gain = rotor_gain(
-                omega, sensordata[range_up + i], sensordata[range_down + i], cfg[_RADIUS], cfg[_A0],
-                cfg[_CEIL_MIN], cfg[_GROUND_MIN], cfg[_MAX_RATIO], cfg[_CEIL_ON] > 0.5,
+                omega,
+                sensordata[range_up + i],
+                sensordata[range_down + i],
+                cfg[_RADIUS],
+                cfg[_A0],
+                cfg[_CEIL_MIN],
+                cfg[_GROUND_MIN],
+                cfg[_MAX_RATIO],
+                cfg[_CEIL_ON] > 0.5,
                 cfg[_GROUND_ON] > 0.5,
             )
             ctrl[i] = thrust(omega, cfg[_KF], cfg[_REVERSE], gain)
@@ -159,6 +205,7 @@ class QuadSim:
         mass_kg: total vehicle mass; masses and inertias of the compiled model
             are scaled from the MJCF's nominal values (None = nominal).
         gains: inner-loop gains.
+
     """
 
     def __init__(
@@ -261,10 +308,18 @@ class QuadSim:
         cfg = np.zeros(_CFG_SIZE)
         cfg[_KF], cfg[_KM], cfg[_WMAX] = r.thrust_coeff, r.torque_coeff, r.max_speed_rad_s
         cfg[_LAG] = math.exp(-self.physics_dt / r.motor_time_constant_s)
-        cfg[_DEADBAND], cfg[_DEAD_TIME], cfg[_REVERSE] = r.deadband, r.reversal_dead_time_s, r.reverse_thrust_ratio
+        cfg[_DEADBAND], cfg[_DEAD_TIME], cfg[_REVERSE] = (
+            r.deadband,
+            r.reversal_dead_time_s,
+            r.reverse_thrust_ratio,
+        )
         cfg[_STOPPED] = r.stopped_speed_ratio * r.max_speed_rad_s
         cfg[_RADIUS], cfg[_A0] = r.prop_radius_m, p.ceiling_a0
-        cfg[_CEIL_MIN], cfg[_GROUND_MIN], cfg[_MAX_RATIO] = p.ceiling_min_h_ratio, p.ground_min_h_ratio, p.max_h_ratio
+        cfg[_CEIL_MIN], cfg[_GROUND_MIN], cfg[_MAX_RATIO] = (
+            p.ceiling_min_h_ratio,
+            p.ground_min_h_ratio,
+            p.max_h_ratio,
+        )
         cfg[_CEIL_ON], cfg[_GROUND_ON] = float(self.ceiling_effect), float(self.ground_effect)
         cfg[_HALF_RHO_CDA] = 0.5 * d.air_density * d.drag_area_m2
         cfg[_WIND : _WIND + 3] = self._wind
@@ -281,7 +336,9 @@ class QuadSim:
         """Pose the target board: incline (0 ceiling .. 180 ground), yaw, world offset (m)."""
         self.incline_deg = float(incline_deg)
         self.plane_rot = plane_rotation(incline_deg, yaw_deg)
-        self.plane_centre = nominal_plane_centre(incline_deg) + (0.0 if offset is None else np.asarray(offset))
+        self.plane_centre = nominal_plane_centre(incline_deg) + (
+            0.0 if offset is None else np.asarray(offset)
+        )
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, self.plane_rot.reshape(9))
         self.data.mocap_pos[self.board_mocap_id] = self.plane_centre
@@ -314,9 +371,11 @@ class QuadSim:
         self._warnings_seen = 0
         self._out[:] = 0.0
         self._out[_OUT_GAIN : _OUT_GAIN + 4] = 1.0
-        self._out[_OUT_POWER] = self.params.power.avionics_power_w + sum(
-            power_model.shaft_power(w, self.params.rotor.torque_coeff) for w in self.rotor_state[0]
-        ) / self.efficiency
+        self._out[_OUT_POWER] = (
+            self.params.power.avionics_power_w
+            + sum(power_model.shaft_power(w, self.params.rotor.torque_coeff) for w in self.rotor_state[0])
+            / self.efficiency
+        )
         mujoco.mj_forward(self.model, d)
 
     # ------------------------------------------------------------------- step
@@ -330,14 +389,31 @@ class QuadSim:
         Returns:
             True if the simulation diverged (non-finite or runaway state, or a
             MuJoCo instability warning); the state is then not to be trusted.
+
         """
         d = self.data
         self._action[:] = action
         _control_step(
-            self.model._address, d._address, self.n_substeps, action_type, self._action,
-            self.plane_rot, self._body_rot, d.qpos, d.qvel, d.sensordata, self._range_up,
-            self._range_down, d.ctrl, self._body_force, self.rotor_state, self._cfg, self._gains,
-            self.inertia, self._mixer_inv, self._out,
+            self.model._address,
+            d._address,
+            self.n_substeps,
+            action_type,
+            self._action,
+            self.plane_rot,
+            self._body_rot,
+            d.qpos,
+            d.qvel,
+            d.sensordata,
+            self._range_up,
+            self._range_down,
+            d.ctrl,
+            self._body_force,
+            self.rotor_state,
+            self._cfg,
+            self._gains,
+            self.inertia,
+            self._mixer_inv,
+            self._out,
         )
         self.energy_j += self._out[_OUT_ENERGY]
         warnings = int(d.warning.number[_INSTABILITY_WARNINGS].sum())
@@ -378,7 +454,9 @@ class QuadSim:
     def rotor_ranges(self) -> tuple[np.ndarray, np.ndarray]:
         """Distances (m) from each rotor disk to the nearest surface along body +z and -z (-1: none)."""
         s = self.data.sensordata
-        return s[self._range_up : self._range_up + 4].copy(), s[self._range_down : self._range_down + 4].copy()
+        return s[self._range_up : self._range_up + 4].copy(), s[
+            self._range_down : self._range_down + 4
+        ].copy()
 
     def body_rotation(self) -> np.ndarray:
         """World-from-body rotation matrix (3, 3)."""
@@ -435,6 +513,7 @@ class ContactState:
         pads_on_board: per guard pad, touching the target board.
         pad_elsewhere: a pad touches something other than the board.
         body_contact: a vehicle geom other than a pad touches anything.
+
     """
 
     pads_on_board: np.ndarray

@@ -61,7 +61,9 @@ def test_negative_solution_is_positive_rolled_180_deg_about_body_x() -> None:
     positive, negative = flatness.both_solutions(acc, np.zeros_like(acc), 0.4)
     np.testing.assert_allclose(negative.rotation[:, :, 0], positive.rotation[:, :, 0], atol=1e-12)
     np.testing.assert_allclose(negative.rotation[:, :, 1:], -positive.rotation[:, :, 1:], atol=1e-12)
-    np.testing.assert_allclose(flatness.attitude_distance(positive.quaternion, negative.quaternion), np.pi, atol=1e-7)
+    np.testing.assert_allclose(
+        flatness.attitude_distance(positive.quaternion, negative.quaternion), np.pi, atol=1e-7
+    )
     np.testing.assert_allclose(negative.thrust, -positive.thrust)
 
 
@@ -93,7 +95,10 @@ def test_body_rates_match_finite_difference_of_attitude_1e6(sign: int, case: str
 
     for t in rng.uniform(0.2, 1.0, 5):
         h = 1e-5
-        rot = [flatness.flat_to_state(*flat(tt)[:2], flat(tt)[2], 0.5, thrust_sign=sign).rotation for tt in (t - h, t + h)]
+        rot = [
+            flatness.flat_to_state(*flat(tt)[:2], flat(tt)[2], 0.5, thrust_sign=sign).rotation
+            for tt in (t - h, t + h)
+        ]
         acc, jerk, yaw = flat(t)
         state = flatness.flat_to_state(acc, jerk, yaw, 0.5, thrust_sign=sign)
         omega_hat = state.rotation.T @ (rot[1] - rot[0]) / (2 * h)

@@ -11,6 +11,7 @@ from baselines import flatness
 from baselines.minco import (
     MincoTrajectory,
     PerchLimits,
+    PerchPlan,
     PerchPlanner,
     PerchProblem,
     PlannerConfig,
@@ -46,9 +47,7 @@ def test_single_min_jerk_piece_equals_closed_form_quintic_1e9() -> None:
     head, tail, _, _ = _random_problem(rng, 3, 1)
     T = 1.3
     traj = MincoTrajectory(head, tail, np.zeros((3, 0)), [T], s=3)
-    expected = _quintic_closed_form(*head.T, *tail.T, T) if False else _quintic_closed_form(
-        head[:, 0], head[:, 1], head[:, 2], tail[:, 0], tail[:, 1], tail[:, 2], T
-    )
+    expected = _quintic_closed_form(head[:, 0], head[:, 1], head[:, 2], tail[:, 0], tail[:, 1], tail[:, 2], T)
     np.testing.assert_allclose(traj.coefficients[0], expected, atol=1e-9)
     times = np.linspace(0.0, T, 50)
     poly = np.stack([np.polyval(expected[::-1, k], times) for k in range(3)], axis=1)
@@ -69,7 +68,9 @@ def test_boundary_waypoints_and_continuity_to_order_2s_minus_2_within_1e9(s: int
     coeffs = traj.coefficients
     for i in range(pieces - 1):
         for order in range(2 * s - 1):  # derivatives 0..2s-2 continuous
-            left = sum(math.perm(m, order) * durations[i] ** (m - order) * coeffs[i, m] for m in range(order, 2 * s))
+            left = sum(
+                math.perm(m, order) * durations[i] ** (m - order) * coeffs[i, m] for m in range(order, 2 * s)
+            )
             right = math.factorial(order) * coeffs[i + 1, order]
             np.testing.assert_allclose(left, right, atol=1e-9)
 
@@ -123,13 +124,23 @@ def test_effort_gradients_match_central_differences_1e5(s: int) -> None:
     def effort(h: np.ndarray, t: np.ndarray, q: np.ndarray, d: np.ndarray) -> float:
         return MincoTrajectory(h, t, q, d, s=s).control_effort()
 
-    _assert_gradient(grad.waypoints, _central_difference(lambda q: effort(head, tail, q, durations), waypoints, 1e-6))
-    _assert_gradient(grad.durations, _central_difference(lambda d: effort(head, tail, waypoints, d), durations, 1e-7))
-    _assert_gradient(grad.tail, _central_difference(lambda t: effort(head, t, waypoints, durations), tail, 1e-6))
-    _assert_gradient(grad.head, _central_difference(lambda h: effort(h, tail, waypoints, durations), head, 1e-6))
+    _assert_gradient(
+        grad.waypoints, _central_difference(lambda q: effort(head, tail, q, durations), waypoints, 1e-6)
+    )
+    _assert_gradient(
+        grad.durations, _central_difference(lambda d: effort(head, tail, waypoints, d), durations, 1e-7)
+    )
+    _assert_gradient(
+        grad.tail, _central_difference(lambda t: effort(head, t, waypoints, durations), tail, 1e-6)
+    )
+    _assert_gradient(
+        grad.head, _central_difference(lambda h: effort(h, tail, waypoints, durations), head, 1e-6)
+    )
     # The coefficient gradient at fixed durations (2 Q c) against differences of J in c.
     grad_c, grad_t = traj.control_effort_gradient()
-    assert grad_t == pytest.approx(np.sum(traj.evaluate(traj.joint_times[1:] - 1e-12, s) ** 2, axis=1), rel=1e-6)
+    assert grad_t == pytest.approx(
+        np.sum(traj.evaluate(traj.joint_times[1:] - 1e-12, s) ** 2, axis=1), rel=1e-6
+    )
     high = traj.coefficients[:, s:, :]
     q_mats = traj._effort_matrices()
     num = _central_difference(lambda c: float(np.einsum("ikx,ikl,ilx->", c, q_mats, c)), high.copy(), 1e-6)
@@ -165,7 +176,12 @@ def test_adjoint_propagates_an_arbitrary_linear_cost() -> None:
     ],
 )
 def test_bad_inputs_raise_value_error(kwargs: dict, match: str) -> None:
-    args = {"head": np.zeros((3, 3)), "tail": np.ones((3, 3)), "waypoints": np.zeros((3, 2)), "durations": [1.0] * 3}
+    args = {
+        "head": np.zeros((3, 3)),
+        "tail": np.ones((3, 3)),
+        "waypoints": np.zeros((3, 2)),
+        "durations": [1.0] * 3,
+    }
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         MincoTrajectory(args["head"], args["tail"], args["waypoints"], args["durations"], s=args.get("s", 3))
@@ -195,7 +211,9 @@ def test_problem_geometry_and_cases() -> None:
     np.testing.assert_allclose(wall.start_position(), [0.0, -1.0, 0.0], atol=1e-12)
     # End: 0.2 m back from the wall and 0.3 m up-slope (world up for a wall).
     np.testing.assert_allclose(wall.end_position(), [0.0, -0.2, 0.3], atol=1e-12)
-    assert [PerchProblem(incline_deg=a, mass_kg=MASS_KG).case for a in (0, 59, 60, 120, 121, 180)] == list("bbaacc")
+    assert [PerchProblem(incline_deg=a, mass_kg=MASS_KG).case for a in (0, 59, 60, 120, 121, 180)] == list(
+        "bbaacc"
+    )
     assert wall.max_thrust() == pytest.approx(4 * 6.93 / MASS_KG, rel=1e-3)  # ~24.5 m/s^2
     with pytest.raises(ValueError, match="incline_deg"):
         PerchProblem(incline_deg=190.0)
@@ -266,11 +284,10 @@ def test_paper_case_terminal_thrust_direction_within_1_deg(paper_plans: dict, in
     assert np.sign(end.thrust) == (-1 if incline > 120 else 1)
 
 
-@pytest.mark.parametrize("incline", [90.0, 45.0, 135.0])
-def test_paper_case_limits_within_2_percent_on_dense_grid(paper_plans: dict, incline: float) -> None:
-    plan = paper_plans[incline]
+def _assert_within_limits_on_dense_grid(plan: PerchPlan) -> None:
+    """Every limit holds to 2% on a 4001-point grid (~0.5 ms spacing), not only at samples."""
     limits = plan.problem.limits
-    ref = plan.sample(np.linspace(0.0, plan.duration, 4001))  # ~0.5 ms spacing
+    ref = plan.sample(np.linspace(0.0, plan.duration, 4001))
     assert np.linalg.norm(ref.v, axis=1).max() <= 1.02 * limits.max_speed_m_s
     assert np.abs(ref.thrust).max() <= 1.02 * plan.problem.max_thrust()
     assert np.abs(ref.thrust).min() >= 0.98 * limits.min_thrust_m_s2
@@ -283,13 +300,19 @@ def test_paper_case_limits_within_2_percent_on_dense_grid(paper_plans: dict, inc
 
 
 @pytest.mark.parametrize("incline", [90.0, 45.0, 135.0])
+def test_paper_case_limits_within_2_percent_on_dense_grid(paper_plans: dict, incline: float) -> None:
+    _assert_within_limits_on_dense_grid(paper_plans[incline])
+
+
+@pytest.mark.parametrize("incline", [90.0, 45.0, 135.0])
 def test_paper_case_reaches_target_attitude_under_2_s_from_hover(paper_plans: dict, incline: float) -> None:
     plan = paper_plans[incline]
     assert plan.converged
     assert plan.duration < 2.0
     start = plan.sample(0.0)
     np.testing.assert_allclose(start.p, plan.problem.start_position(), atol=1e-12)
-    np.testing.assert_allclose(np.concatenate([start.v, start.a, start.j]), 0.0, atol=1e-12)
+    # Hover: zero velocity and acceleration (for s = 3 the start jerk is free).
+    np.testing.assert_allclose(np.concatenate([start.v, start.a]), 0.0, atol=1e-12)
     np.testing.assert_allclose(plan.sample(plan.duration).p, plan.problem.end_position(), atol=1e-9)
 
 
@@ -310,5 +333,6 @@ def test_warm_start_from_perturbed_start_converges_fast(paper_plans: dict) -> No
     warm = planner.plan(start=start, warm_start=plan)
     cold = planner.plan(start=start)
     assert warm.converged
+    _assert_within_limits_on_dense_grid(warm)
     assert warm.cost == pytest.approx(cold.cost, rel=2e-2)
     np.testing.assert_allclose(warm.sample(0.0).p, start, atol=1e-12)

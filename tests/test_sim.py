@@ -53,7 +53,9 @@ def test_drag_slows_a_falling_vehicle():
 
 def _gain_at(incline, h_over_r, ceiling_effect=True, ground_effect=True, reversed_spin=False):
     # One physics step per call so the gain is the one at the placed distance.
-    sim = QuadSim(physics_dt=0.002, control_dt=0.002, ceiling_effect=ceiling_effect, ground_effect=ground_effect)
+    sim = QuadSim(
+        physics_dt=0.002, control_dt=0.002, ceiling_effect=ceiling_effect, ground_effect=ground_effect
+    )
     radius = sim.params.rotor.prop_radius_m
     speed = -2000.0 if reversed_spin else 2000.0
     place_facing_plane(sim, incline, h_over_r * radius, rotor_speed=speed)

@@ -1,0 +1,1 @@
+"""Stable-Baselines3 training for the perching envs (to come: see ROADMAP.md)."""

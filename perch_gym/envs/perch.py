@@ -31,8 +31,10 @@ OBS_SLICES: dict[str, slice] = {
     "previous_action": slice(28, 32),
 }
 OBS_SIZE = 32
-_OBS_LIMITS = np.array([5.0] * 3 + [30.0] * 3 + [1.0] * 9 + [50.0] * 3 + [1.0] * 4 + [1.0] * 4 + [1.0] * 2
-                       + [1.0] * 4, dtype=np.float32)
+_OBS_LIMITS = np.array(
+    [5.0] * 3 + [30.0] * 3 + [1.0] * 9 + [50.0] * 3 + [1.0] * 4 + [1.0] * 4 + [1.0] * 2 + [1.0] * 4,
+    dtype=np.float32,
+)
 _PAD_HEIGHT_M = 0.048  # guard contact surface above the centre of mass (quadrotor.xml)
 
 
@@ -127,8 +129,10 @@ class PerchEnv(gym.Env):
             check_override("mass_kg", self.vehicle["mass_kg"]) if "mass_kg" in self.vehicle else None
         )
         self.config = self._make_config(
-            start_distance=start_distance, reset_noise_scale=reset_noise_scale,
-            max_episode_seconds=max_episode_seconds, **task_overrides,
+            start_distance=start_distance,
+            reset_noise_scale=reset_noise_scale,
+            max_episode_seconds=max_episode_seconds,
+            **task_overrides,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
@@ -138,8 +142,12 @@ class PerchEnv(gym.Env):
         self.ranges = RandomizationRanges()
 
         self.sim = QuadSim(
-            self._nominal_params, physics_dt=self.config.physics_dt, control_dt=self.config.control_dt,
-            ceiling_effect=ceiling_effect, ground_effect=ground_effect, mass_kg=self._mass_override,
+            self._nominal_params,
+            physics_dt=self.config.physics_dt,
+            control_dt=self.config.control_dt,
+            ceiling_effect=ceiling_effect,
+            ground_effect=ground_effect,
+            mass_kg=self._mass_override,
         )
         self.sim.set_wind(wind_vector(wind_speed, wind_dir_deg))
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
@@ -204,14 +212,17 @@ class PerchEnv(gym.Env):
             rotor=dataclasses.replace(
                 base.rotor,
                 thrust_coeff=base.rotor.thrust_coeff * rng.uniform(*r.thrust_coeff_scale),
-                motor_time_constant_s=base.rotor.motor_time_constant_s * rng.uniform(*r.motor_time_constant_scale),
+                motor_time_constant_s=base.rotor.motor_time_constant_s
+                * rng.uniform(*r.motor_time_constant_scale),
             ),
             proximity=dataclasses.replace(base.proximity, ceiling_a0=rng.uniform(*r.ceiling_a0)),
             contact=dataclasses.replace(base.contact, pad_friction=rng.uniform(*r.pad_friction)),
         )
         nominal_mass = self._mass_override or self.sim._nominal_mass
         self.sim.set_params(
-            params, mass_kg=nominal_mass * rng.uniform(*r.mass_scale), inertia_scale=rng.uniform(*r.inertia_scale)
+            params,
+            mass_kg=nominal_mass * rng.uniform(*r.mass_scale),
+            inertia_scale=rng.uniform(*r.inertia_scale),
         )
 
     # ------------------------------------------------------------------- step
@@ -231,7 +242,9 @@ class PerchEnv(gym.Env):
             terms = dict.fromkeys(REWARD_TERMS, 0.0)
             terms["crash"] = cfg.w_crash * task.cost_crash(True)
             state = self.sim.plane_state_vector()
-            info = self._info(np.nan_to_num(state), np.zeros(4, dtype=bool), False, True, terms, physics_error=True)
+            info = self._info(
+                np.nan_to_num(state), np.zeros(4, dtype=bool), False, True, terms, physics_error=True
+            )
             return self._last_obs.copy(), float(terms["crash"]), True, False, info
 
         contacts = self.sim.contacts()
@@ -244,7 +257,9 @@ class PerchEnv(gym.Env):
         crashed = bool(contacts.body_contact or hard_impact or outside)
         cos_tilt = float(state[14])  # rotation[2, 2]: body +z along plane +z
         perched = bool(
-            contacts.pads_on_board.all() and not contacts.pad_elsewhere and not contacts.body_contact
+            contacts.pads_on_board.all()
+            and not contacts.pad_elsewhere
+            and not contacts.body_contact
             and cos_tilt >= math.cos(math.radians(cfg.perch_tilt_deg))
             and _norm(velocity) < cfg.perch_speed_m_s
         )
@@ -254,8 +269,8 @@ class PerchEnv(gym.Env):
         dt = cfg.control_dt
         terms = {
             "progress": cfg.w_progress * task.reward_progress(self._distance, distance),
-            "alignment": cfg.w_alignment * task.reward_alignment(
-                cos_tilt, -position[2] - _PAD_HEIGHT_M, cfg.alignment_length_m, dt),
+            "alignment": cfg.w_alignment
+            * task.reward_alignment(cos_tilt, -position[2] - _PAD_HEIGHT_M, cfg.alignment_length_m, dt),
             "contact": cfg.w_contact * task.reward_contact(contacts.pads_on_board, dt),
             "perched": cfg.w_perched * task.reward_perched(perched, dt),
             "power": cfg.w_power * task.cost_power(self.sim.power_w(), self.sim.hover_power_w, dt),
@@ -272,10 +287,15 @@ class PerchEnv(gym.Env):
 
     def _observation(self, state: np.ndarray, pads: np.ndarray) -> np.ndarray:
         a = math.radians(self.sim.incline_deg)
-        obs = np.concatenate([
-            state, self.sim.rotor_state[0] / self.sim.params.rotor.max_speed_rad_s,
-            pads, (math.sin(a), math.cos(a)), self._previous_action,
-        ]).astype(np.float32)
+        obs = np.concatenate(
+            [
+                state,
+                self.sim.rotor_state[0] / self.sim.params.rotor.max_speed_rad_s,
+                pads,
+                (math.sin(a), math.cos(a)),
+                self._previous_action,
+            ]
+        ).astype(np.float32)
         if not np.isfinite(obs).all():  # never hand NaN/inf to a learner
             obs = np.nan_to_num(obs, nan=0.0)
         np.clip(obs, -_OBS_LIMITS, _OBS_LIMITS, out=obs)
@@ -319,11 +339,13 @@ class PerchEnv(gym.Env):
             return self._render_human()
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.sim.model, self.height, self.width)
+            self._scene_option = mujoco.MjvOption()
+            self._scene_option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = False  # hide the proximity rays
         if self.render_mode == "depth_array":
             self._renderer.enable_depth_rendering()
         else:
             self._renderer.disable_depth_rendering()
-        self._renderer.update_scene(self.sim.data, camera=self._camera())
+        self._renderer.update_scene(self.sim.data, camera=self._camera(), scene_option=self._scene_option)
         return self._renderer.render().copy()
 
     def _camera(self) -> mujoco.MjvCamera:
@@ -331,20 +353,28 @@ class PerchEnv(gym.Env):
         vehicle = self.sim.data.qpos[:3]
         camera.lookat[:] = 0.5 * (vehicle + self.sim.plane_centre)
         separation = float(np.linalg.norm(vehicle - self.sim.plane_centre))
-        camera.distance = 1.6 + 1.6 * separation
-        # Look along the plane's horizontal x axis: the approach is seen side-on.
+        camera.distance = 1.0 + 1.3 * separation
+        # From the free side, 35 deg off the plane's horizontal x axis: the
+        # approach is seen nearly side-on and the board's face is visible.
         plane_x = self.sim.plane_rot[:, 0]
-        camera.azimuth = math.degrees(math.atan2(plane_x[1], plane_x[0]))
-        camera.elevation = -15.0
+        camera.azimuth = math.degrees(math.atan2(plane_x[1], plane_x[0])) + 35.0
+        incline = math.radians(self.sim.incline_deg)
+        camera.elevation = 15.0 * math.cos(incline) - 10.0 * math.sin(
+            incline
+        )  # below a ceiling, above a ground
         return camera
 
     def _render_human(self) -> None:
         if self._viewer is None:
-            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            if sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+            ):
                 # GLFW would abort the whole process without a display: warn once instead.
                 if not self._warned_no_display:
-                    gym.logger.warn("render_mode='human' needs a display; none found, so nothing is shown. "
-                                    "Use render_mode='rgb_array' headless (MUJOCO_GL=egl).")
+                    gym.logger.warn(
+                        "render_mode='human' needs a display; none found, so nothing is shown. "
+                        "Use render_mode='rgb_array' headless (MUJOCO_GL=egl)."
+                    )
                     self._warned_no_display = True
                 return None
             import mujoco.viewer
@@ -369,14 +399,16 @@ def _norm(vector: np.ndarray) -> float:
 
 def _perch_distance(position: np.ndarray) -> float:
     """Distance (m) from the centre of mass to where it sits when perched at the board centre."""
-    return math.sqrt(float(position[0]) ** 2 + float(position[1]) ** 2 + float(position[2] + _PAD_HEIGHT_M) ** 2)
+    return math.sqrt(
+        float(position[0]) ** 2 + float(position[1]) ** 2 + float(position[2] + _PAD_HEIGHT_M) ** 2
+    )
 
 
 def _check_number(name: str, value: Any, lo: float, hi: float) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}") from None
     if not (math.isfinite(value) and lo <= value <= hi):
         raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
     return value
@@ -386,7 +418,7 @@ def _check_vector(name: str, value: Any, limit: float) -> np.ndarray:
     try:
         vector = np.asarray(value, dtype=np.float64).reshape(3)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}] m, got {value!r}")
+        raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}] m, got {value!r}") from None
     if not (np.all(np.isfinite(vector)) and np.all(np.abs(vector) <= limit)):
         raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}] m, got {value!r}")
     return vector
@@ -407,8 +439,9 @@ def _quat_from_yaw_tilt(yaw: float, tilt: np.ndarray) -> np.ndarray:
     """Quaternion (w, x, y, z) of yaw about world z, then small roll/pitch."""
     q_yaw = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
     q_tilt = np.empty(4)
-    mujoco.mju_axisAngle2Quat(q_tilt, np.array([tilt[0], tilt[1], 0.0]) / (np.linalg.norm(tilt) or 1.0),
-                              float(np.linalg.norm(tilt)))
+    mujoco.mju_axisAngle2Quat(
+        q_tilt, np.array([tilt[0], tilt[1], 0.0]) / (np.linalg.norm(tilt) or 1.0), float(np.linalg.norm(tilt))
+    )
     q = np.empty(4)
     mujoco.mju_mulQuat(q, q_yaw, q_tilt)
     return q

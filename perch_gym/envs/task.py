@@ -57,7 +57,7 @@ def check_task_value(name: str, value: float) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}") from None
     if not (math.isfinite(value) and lo <= value <= hi):
         raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
     return value

@@ -50,6 +50,7 @@ def step_speed(
         dead_time: reversal dead time, s.
         stopped_speed: below this |omega| (rad/s) a rotor counts as stopped and
             may start either way without a dead time.
+
     """
     if reversal_left <= 0.0 and target * omega < 0.0 and abs(omega) > stopped_speed:
         reversal_left = dead_time  # a new reversal starts braking now

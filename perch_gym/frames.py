@@ -1,0 +1,26 @@
+"""The plane frame (DESIGN.md "Frames and conventions"), numpy only."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def plane_rotation(incline_deg: float, yaw_deg: float = 0.0) -> np.ndarray:
+    """World-from-plane rotation ``Rz(yaw) @ Rx(-incline)``.
+
+    Columns: plane x (horizontal, world x at yaw 0), plane y (down the slope:
+    gravity's component along it is +g sin(incline)), plane z (from the free
+    side into the surface: world up at 0 deg, horizontal at 90, down at 180).
+    """
+    a, y = math.radians(incline_deg), math.radians(yaw_deg)
+    rot_x = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), math.sin(a)], [0.0, -math.sin(a), math.cos(a)]])
+    rot_z = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    return rot_z @ rot_x
+
+
+def up_in_plane(incline_deg: float) -> np.ndarray:
+    """World up expressed in the plane frame (independent of yaw): (0, -sin a, cos a)."""
+    a = math.radians(incline_deg)
+    return np.array([0.0, -math.sin(a), math.cos(a)])
