@@ -1,0 +1,97 @@
+"""Inner loops and mixer: allocation, one-direction rule, tracking of rates and attitude."""
+
+import math
+
+import numpy as np
+import pytest
+
+from perch_gym import control
+from perch_gym.sim import QuadSim
+
+LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def fast_sim():
+    return QuadSim(control_dt=0.002)  # one physics step per call: sample every 2 ms
+
+
+def start_in_front(sim, incline):
+    sim.set_plane(incline)
+    sim.reset(sim.plane_centre - sim.plane_rot[:, 2], LEVEL)
+
+
+def test_mixer_inverse_reproduces_wrench(fast_sim):
+    wrench = np.array([11.0, 0.05, -0.03, 0.01])
+    thrusts = np.linalg.solve(fast_sim.mixer, wrench)
+    np.testing.assert_allclose(fast_sim.mixer @ thrusts, wrench, rtol=1e-12)
+
+
+@pytest.mark.parametrize("collective", [0.4, -0.4, 0.9, -0.9, 0.1])
+def test_allocation_keeps_one_direction_and_range(fast_sim, collective):
+    rng = np.random.default_rng(0)
+    out = np.empty(4)
+    inv = np.linalg.inv(fast_sim.mixer)
+    for _ in range(200):
+        torque = rng.normal(0.0, 0.5, 3)
+        control.allocate(collective, torque, inv, 6.93, 1.0, 0.06, out)
+        assert np.all(np.abs(out) <= 1.0)
+        assert np.all(out * np.sign(collective) >= 0.0)  # never a rotor the other way
+
+
+def test_allocation_inside_range_is_exact(fast_sim):
+    out = np.empty(4)
+    torque = np.array([0.02, -0.01, 0.005])
+    control.allocate(0.4, torque, np.linalg.inv(fast_sim.mixer), 6.93, 1.0, 0.06, out)
+    wrench = fast_sim.mixer @ (out * 6.93)
+    np.testing.assert_allclose(wrench, [0.4 * 4 * 6.93, *torque], rtol=1e-9, atol=1e-12)
+
+
+def test_deadband_collective_stops_all_motors(fast_sim):
+    out = np.ones(4)
+    control.allocate(0.03, np.array([0.1, 0.1, 0.1]), np.linalg.inv(fast_sim.mixer), 6.93, 1.0, 0.06, out)
+    assert np.all(out == 0.0)
+
+
+def test_rate_loop_step_response(fast_sim):
+    start_in_front(fast_sim, 0.0)
+    target = 0.5 * control.ControllerGains().max_rate_rad_s[0]  # 3 rad/s roll rate
+    rates = []
+    for _ in range(100):
+        fast_sim.step(np.array([0.4, 0.5, 0.0, 0.0]), control.ACTION_TYPES.index("rates"))
+        rates.append(fast_sim.data.qvel[3])
+    rates = np.array(rates)
+    rise = (np.argmax(rates > 0.9 * target) + 1) * fast_sim.control_dt
+    assert rise < 0.1  # 90% within 100 ms with a 30 ms motor lag
+    assert rates.max() < 1.25 * target  # overshoot < 25%
+    assert rates[-1] == pytest.approx(target, rel=0.02)
+
+
+@pytest.mark.parametrize("incline, seconds", [(45.0, 0.3), (90.0, 0.5)])
+def test_attitude_mode_turns_top_side_to_the_plane(fast_sim, incline, seconds):
+    """Attitude action (0, 0) = perched attitude: body +z along plane +z within 5 deg."""
+    start_in_front(fast_sim, incline)
+    for step in range(round(seconds / fast_sim.control_dt)):
+        fast_sim.step(np.array([0.4, 0.0, 0.0, 0.0]), control.ACTION_TYPES.index("attitude"))
+        cos_angle = fast_sim.body_rotation()[:, 2] @ fast_sim.plane_rot[:, 2]
+        if cos_angle > math.cos(math.radians(5.0)):
+            break
+    assert cos_angle > math.cos(math.radians(5.0)), f"not aligned after {seconds} s"
+
+
+def test_plane_thrust_axis_matches_paper_eq2():
+    rot = np.eye(3)
+    out = np.empty(3)
+    roll, pitch = 0.3, -0.2
+    control.plane_thrust_axis(roll, pitch, rot, out)
+    expected = [-math.sin(pitch), math.sin(roll) * math.cos(pitch), math.cos(roll) * math.cos(pitch)]
+    np.testing.assert_allclose(out, expected, rtol=1e-12)
+
+
+def test_two_solution_choice_prefers_current_attitude():
+    f = np.array([0.0, 3.0, 9.81])
+    thrust, axis = control.choose_thrust_attitude(f, np.array([0.0, 0.0, 1.0]))
+    assert thrust > 0 and axis @ f > 0
+    thrust, axis = control.choose_thrust_attitude(f, np.array([0.0, 0.0, -1.0]))
+    assert thrust < 0 and axis @ f < 0
+    np.testing.assert_allclose(thrust * axis, f, rtol=1e-12)
