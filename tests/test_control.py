@@ -71,7 +71,7 @@ def test_rate_loop_step_response(fast_sim):
 def test_attitude_mode_turns_top_side_to_the_plane(fast_sim, incline, seconds):
     """Attitude action (0, 0) = perched attitude: body +z along plane +z within 5 deg."""
     start_in_front(fast_sim, incline)
-    for step in range(round(seconds / fast_sim.control_dt)):
+    for _ in range(round(seconds / fast_sim.control_dt)):
         fast_sim.step(np.array([0.4, 0.0, 0.0, 0.0]), control.ACTION_TYPES.index("attitude"))
         cos_angle = fast_sim.body_rotation()[:, 2] @ fast_sim.plane_rot[:, 2]
         if cos_angle > math.cos(math.radians(5.0)):

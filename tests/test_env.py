@@ -24,8 +24,9 @@ import perch_gym
 from perch_gym.control import ACTION_TYPES, HoverController
 from perch_gym.envs.perch import OBS_SIZE, OBS_SLICES
 from perch_gym.envs.task import REWARD_TERMS, TaskConfig
+from perch_gym.frames import plane_rotation
 from perch_gym.params import RandomizationRanges, nominal_mass_kg
-from perch_gym.sim import nominal_plane_centre, plane_rotation
+from perch_gym.sim import nominal_plane_centre
 
 ENV_IDS = list(perch_gym.ENV_IDS)
 FIXED_INCLINE_IDS = {
@@ -155,6 +156,13 @@ def hover_action(controller: HoverController, obs: np.ndarray) -> np.ndarray:
     )
 
 
+def internal_arrays(env: gym.Env) -> list[np.ndarray]:
+    """Every ndarray the env and its sim hold as attributes, plus MjData's state arrays."""
+    inner, sim = env.unwrapped, env.unwrapped.sim
+    arrays = [v for obj in (inner, sim) for v in vars(obj).values() if isinstance(v, np.ndarray)]
+    return arrays + [sim.data.qpos, sim.data.qvel, sim.data.sensordata, sim.data.ctrl]
+
+
 # --------------------------------------------------------------- 0. registration
 def test_registered_ids_have_time_limit():
     assert set(ENV_IDS) == {*FIXED_INCLINE_IDS, "perch_gym/Perch-v0"}
@@ -273,11 +281,17 @@ def test_observation_not_shared(env_id):
     env = make(env_id)
     obs, info = env.reset(seed=9)
     seen = [obs.copy()]
+    assert not any(np.shares_memory(obs, a) for a in internal_arrays(env)), "reset obs is a view of env state"
     obs[:] = 1.0
     for key in ("position", "velocity", "thrust_n", "rotor_speed_rad_s", "proximity_gain", "guard_contacts"):
         info[key][...] = 0
     for action in actions:
+        previous = obs
         obs, _, terminated, truncated, info = env.step(action)
+        assert not np.shares_memory(obs, previous)
+        assert not any(np.shares_memory(obs, a) for a in internal_arrays(env)), (
+            "step obs is a view of env state"
+        )
         seen.append(obs.copy())
         obs[:] = -1.0
         for key in ("position", "velocity", "thrust_n", "rotor_speed_rad_s", "proximity_gain"):
@@ -454,18 +468,8 @@ def test_non_finite_action_raises(env_id, bad):
         (5,),
         (),
         (8,),
-        pytest.param(
-            (2, 2),
-            marks=pytest.mark.xfail(
-                reason="PerchEnv.step flattens with reshape(-1): any 4-element array is accepted", strict=True
-            ),
-        ),
-        pytest.param(
-            (4, 1),
-            marks=pytest.mark.xfail(
-                reason="PerchEnv.step flattens with reshape(-1): any 4-element array is accepted", strict=True
-            ),
-        ),
+        (2, 2),
+        (4, 1),
     ],
 )
 def test_wrong_action_shape_raises(shape):

@@ -228,7 +228,7 @@ class PerchEnv(gym.Env):
     # ------------------------------------------------------------------- step
     def step(self, action: np.ndarray):
         """Apply one 100 Hz action; see the class docstring for what comes back."""
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        action = np.asarray(action, dtype=np.float64)
         if action.shape != (4,):
             raise ValueError(f"action must have shape (4,), got {action.shape}")
         if not np.all(np.isfinite(action)):
