@@ -30,7 +30,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     video = Path(args.video) if args.video else None
     with _progress(round(args.seconds / 0.01), f"demo {args.incline:.0f} deg") as bar:
-        result = run_demo(args.incline, seconds=args.seconds, seed=args.seed, video=video, progress=bar)
+        result = run_demo(
+            args.incline,
+            seconds=args.seconds,
+            seed=args.seed,
+            video=video,
+            width=args.width,
+            height=args.height,
+            progress=bar,
+        )
     paths = write_demo_outputs(result, out)
     print(
         f"incline {args.incline:.0f} deg: flew {result['seconds_flown']:.2f} s, crashed={result['crashed']}, "
@@ -48,7 +56,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
     from perch_gym import perf
     from perch_gym.results import markdown_table, write_json_atomic, write_text_atomic
 
-    with _progress(5, "perf") as bar:
+    with _progress(7, "perf") as bar:
         results = perf.run(n_steps=args.steps, repeats=args.repeats, progress=bar)
     try:
         from baselines.planning_report import planning_timings
@@ -58,20 +66,26 @@ def cmd_perf(args: argparse.Namespace) -> int:
         results["planning_ms"] = f"unavailable: {error}"
     out = Path(args.out)
     write_json_atomic(out / "perf.json", results)
-    raw = results["raw_mj_step_per_s"]
+    raw, aviary = results["raw_mj_step_per_s"], perf.HOVER_AVIARY_STEPS_PER_S
     rows = [
-        [f"raw mj_step (nstep={results['substeps']})", raw, 1.0, raw / perf.HOVER_AVIARY_STEPS_PER_S],
+        [f"raw mj_step (nstep={results['substeps']})", raw, 1.0, raw / aviary],
         [
             "QuadSim.step (compiled loop)",
             results["sim_steps_per_s"],
             results["sim_over_raw"],
-            results["sim_steps_per_s"] / perf.HOVER_AVIARY_STEPS_PER_S,
+            results["sim_steps_per_s"] / aviary,
         ],
     ]
+    interpreted = results["interpreted_sim_steps_per_s"]
+    rows.append(["QuadSim.step, same loop interpreted", interpreted, interpreted / raw, interpreted / aviary])
     for kind, rate in results["env_steps_per_s"].items():
-        rows.append([f"env step, {kind}", rate, rate / raw, rate / perf.HOVER_AVIARY_STEPS_PER_S])
-    vec = results["vector_async_2_workers_steps_per_s"]
-    rows.append(["async vector env, 2 workers (total)", vec, vec / raw, vec / perf.HOVER_AVIARY_STEPS_PER_S])
+        rows.append([f"env step, {kind}", rate, rate / raw, rate / aviary])
+    for label, key in (
+        ("gymnasium async vector env, 2 workers", "vector_async_2_workers_steps_per_s"),
+        ("SB3 SubprocVecEnv, 2 workers", "sb3_subproc_2_workers_steps_per_s"),
+    ):
+        if results[key] is not None:
+            rows.append([f"{label} (total)", results[key], results[key] / raw, results[key] / aviary])
     table = markdown_table(["what", "steps/s", "/ raw physics", "/ HoverAviary (1,810)"], rows)
     if isinstance(results["planning_ms"], dict):
         plan_rows = [
@@ -134,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seconds", type=float, default=6.0, help="how long to fly, s")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--video", default=None, help="write an MP4 here (e.g. out.mp4)")
+    demo.add_argument("--width", type=int, default=640, help="video width, px")
+    demo.add_argument("--height", type=int, default=480, help="video height, px")
     demo.add_argument("--out", default="out/demo", help="folder for demo.json/.md/.png")
     demo.set_defaults(func=cmd_demo)
 

@@ -8,6 +8,9 @@ model (the physics limit: MuJoCo alone, no rotor/proximity/control work).
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 from typing import Any
 
@@ -60,12 +63,12 @@ def env_rate(action_type: str, n_steps: int, repeats: int) -> float:
 
 
 def sim_and_raw_rates(n_steps: int, repeats: int) -> dict[str, float]:
-    """QuadSim.step and raw mj_step(nstep=substeps) rates on one model."""
+    """QuadSim.step and raw mj_step(nstep=substeps) rates on one model, timed in turn."""
     env = gym.make(ENV_ID, action_type="rates")
     env.reset(seed=0)
     sim = env.unwrapped.sim
     action, index = _HOVER_ACTIONS["rates"].astype(np.float64), ACTION_TYPES.index("rates")
-    state = (sim.data.qpos.copy(), sim.data.qvel.copy())
+    start_state = (sim.data.qpos.copy(), sim.data.qvel.copy())
 
     def sim_step() -> None:
         sim.step(action, index)
@@ -74,14 +77,60 @@ def sim_and_raw_rates(n_steps: int, repeats: int) -> dict[str, float]:
         mujoco.mj_step(sim.model, sim.data, sim.n_substeps)
 
     sim_step()
-    sim_rate = _timed_steps(sim_step, n_steps, repeats)
-    sim.data.qpos[:], sim.data.qvel[:] = state
-    sim.data.ctrl[:4] = sim.mass_kg * 9.81 / 4  # hovering, so the same contacts (none) are timed
-    sim.data.ctrl[4:] = 0.0
-    sim.data.xfrc_applied[:] = 0.0
-    raw_rate = _timed_steps(raw_step, n_steps, repeats)
+    sim_rate = raw_rate = 0.0
+    for _ in range(repeats):  # alternate, so a busy moment hurts both alike
+        sim.data.qpos[:], sim.data.qvel[:] = start_state
+        sim_rate = max(sim_rate, _timed_steps(sim_step, n_steps, 1))
+        sim.data.qpos[:], sim.data.qvel[:] = start_state
+        sim.data.ctrl[:4] = sim.mass_kg * 9.81 / 4  # hovering: the same (empty) contact set is timed
+        sim.data.ctrl[4:] = 0.0
+        sim.data.xfrc_applied[:] = 0.0
+        raw_rate = max(raw_rate, _timed_steps(raw_step, n_steps, 1))
     env.close()
     return {"sim_steps_per_s": sim_rate, "raw_mj_step_per_s": raw_rate, "substeps": sim.n_substeps}
+
+
+_INTERPRETED_SCRIPT = """
+import time, numpy as np
+from perch_gym.sim import QuadSim
+sim = QuadSim(); sim.set_plane(0.0); sim.reset(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0, 0, 0]))
+action = np.array([0.4, 0.0, 0.0, 0.0])
+start = time.perf_counter()
+for _ in range({n}):
+    sim.step(action, 0)
+print({n} / (time.perf_counter() - start))
+"""
+
+
+def interpreted_sim_rate(n_steps: int) -> float:
+    """QuadSim.step with numba switched off: the same inner loop run by the interpreter."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    script = _INTERPRETED_SCRIPT.format(n=n_steps)
+    output = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+    )
+    return float(output.stdout.strip().splitlines()[-1])
+
+
+def sb3_subproc_rate(num_envs: int, n_steps: int) -> float | None:
+    """Total env steps/s of SB3's SubprocVecEnv (None when SB3 is not installed)."""
+    try:
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+    except ImportError:
+        return None
+    # "module:id" makes each worker import perch_gym (and so register the ids) first.
+    envs = make_vec_env(f"perch_gym:{ENV_ID}", n_envs=num_envs, vec_env_cls=SubprocVecEnv)
+    envs.reset()
+    actions = np.tile(_HOVER_ACTIONS["rates"], (num_envs, 1))
+    for _ in range(100):
+        envs.step(actions)
+    start = time.perf_counter()
+    for _ in range(n_steps):
+        envs.step(actions)
+    rate = num_envs * n_steps / (time.perf_counter() - start)
+    envs.close()
+    return rate
 
 
 def vector_rate(num_envs: int, n_steps: int) -> float:
@@ -102,21 +151,29 @@ def vector_rate(num_envs: int, n_steps: int) -> float:
 def run(n_steps: int = 5000, repeats: int = 3, progress: Any = None) -> dict[str, Any]:
     """All throughput figures of one run, with their ratios."""
     results: dict[str, Any] = {"env_id": ENV_ID, "n_steps": n_steps, "repeats": repeats}
+
+    def tick() -> None:
+        if progress:
+            progress.update(1)
+
     results.update(sim_and_raw_rates(n_steps, repeats))
     raw = results["raw_mj_step_per_s"]
     results["sim_over_raw"] = results["sim_steps_per_s"] / raw
-    if progress:
-        progress.update(1)
+    tick()
+    results["interpreted_sim_steps_per_s"] = interpreted_sim_rate(max(n_steps // 10, 200))
+    results["interpreted_over_raw"] = results["interpreted_sim_steps_per_s"] / raw
+    tick()
     results["env_steps_per_s"] = {}
     for action_type in ACTION_TYPES:
         results["env_steps_per_s"][action_type] = env_rate(action_type, n_steps, repeats)
-        if progress:
-            progress.update(1)
+        tick()
     results["env_over_raw"] = {k: v / raw for k, v in results["env_steps_per_s"].items()}
     results["env_over_hover_aviary"] = {
         k: v / HOVER_AVIARY_STEPS_PER_S for k, v in results["env_steps_per_s"].items()
     }
-    results["vector_async_2_workers_steps_per_s"] = vector_rate(2, max(n_steps // 2, 500))
-    if progress:
-        progress.update(1)
+    vector_steps = max(n_steps // 2, 500)
+    results["vector_async_2_workers_steps_per_s"] = vector_rate(2, vector_steps)
+    tick()
+    results["sb3_subproc_2_workers_steps_per_s"] = sb3_subproc_rate(2, vector_steps)
+    tick()
     return results

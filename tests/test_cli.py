@@ -1,0 +1,79 @@
+"""The perch-gym command line: each subcommand runs and writes what it says."""
+
+import json
+import subprocess
+import sys
+
+import imageio.v2 as imageio
+import pytest
+
+from perch_gym.cli import main
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    for command in ("demo", "perf", "plan", "scenes"):
+        assert command in out
+
+
+def test_demo_writes_results_and_video(tmp_path):
+    video = tmp_path / "demo.mp4"
+    code = main(
+        [
+            "demo",
+            "--incline",
+            "0",
+            "--seconds",
+            "1.5",
+            "--video",
+            str(video),
+            "--width",
+            "96",
+            "--height",
+            "64",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    result = json.loads((tmp_path / "demo.json").read_text())
+    assert result["crashed"] is False and result["seconds_flown"] == pytest.approx(1.5, abs=0.011)
+    assert abs(result["mean_power_w"] - 517.0) < 0.05 * 517.0  # hovering most of the time
+    assert (tmp_path / "demo.md").read_text().startswith("| quantity")
+    assert (tmp_path / "demo.png").stat().st_size > 1000
+    frames = imageio.mimread(str(video))
+    assert len(frames) >= 70 and frames[0].shape == (64, 96, 3)  # 50 fps for 1.5 s
+
+
+def test_scenes_and_plan_write_pngs(tmp_path):
+    assert main(["scenes", "--out", str(tmp_path), "--width", "64", "--height", "48"]) == 0
+    assert {p.name for p in tmp_path.glob("scene*.png")} == {
+        "scenes.png",
+        "scene_ceiling.png",
+        "scene_wall.png",
+        "scene_ground.png",
+    }
+    assert main(["plan", "--out", str(tmp_path / "plan")]) == 0
+    assert len(list((tmp_path / "plan").glob("*.png"))) == 3
+
+
+def test_python_dash_m_entry_point():
+    done = subprocess.run(
+        [sys.executable, "-m", "perch_gym", "demo", "--help"], capture_output=True, text=True
+    )
+    assert done.returncode == 0 and "--incline" in done.stdout
+
+
+@pytest.mark.slow
+def test_perf_runs_and_reports_ratios(tmp_path):
+    assert (
+        main(["perf", "--steps", "300", "--repeats", "1", "--plan-repeats", "2", "--out", str(tmp_path)]) == 0
+    )
+    result = json.loads((tmp_path / "perf.json").read_text())
+    assert result["raw_mj_step_per_s"] > 0 and result["sim_over_raw"] > 0
+    assert set(result["env_steps_per_s"]) == {"rates", "attitude", "motors"}
+    assert result["interpreted_sim_steps_per_s"] < result["sim_steps_per_s"]
+    assert set(result["planning_ms"]) == {"wall_90", "slope_45", "slope_135"}
