@@ -76,6 +76,20 @@ def _basis(times: np.ndarray, max_order: int, size: int) -> np.ndarray:
     return ff * powers[..., idx]
 
 
+@functools.lru_cache(maxsize=32)
+def _grid_tables(samples: int, max_order: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-time basis on a uniform grid (pure, cached, read-only).
+
+    Returns:
+        ``(unit, fractions)``: ``unit[k, d, m] = d^d/du^d u^m`` at ``u = k / K``,
+        ``(K+1, max_order+1, size)``, and the fractions ``k / K``. A piece of
+        duration T has ``p^(d)(u T) = T^-d sum_m unit[k, d, m] c_m T^m``.
+
+    """
+    fractions = np.arange(samples + 1) / samples
+    return _read_only(_basis(fractions, max_order, size)), _read_only(fractions)
+
+
 @functools.lru_cache(maxsize=4)
 def _effort_tables(s: int) -> tuple[np.ndarray, np.ndarray]:
     """``(gain, exponent)`` with ``Q[k, l] = gain[k, l] T^exponent[k, l]`` (k, l >= s)."""
@@ -97,6 +111,9 @@ class _Layout:
     const_val: np.ndarray
     var_ab: tuple[np.ndarray, np.ndarray]  # (band row, column) of duration-dependent entries
     var_src: tuple[np.ndarray, np.ndarray, np.ndarray]  # (piece, order, power) into E
+    band_template: np.ndarray  # (2 kl + ku + 1, 2sN) band with the constant entries set
+    var_gain: np.ndarray  # power! / (power - order)! of each duration-dependent entry
+    var_exponent: np.ndarray  # power - order: the entry is var_gain * T^var_exponent
     end_rows: np.ndarray  # rows that evaluate a piece at its end time
     end_piece: np.ndarray
     end_order: np.ndarray
@@ -148,15 +165,22 @@ def _layout(s: int, pieces: int) -> _Layout:
         r, c = np.asarray(rows), np.asarray(cols)
         return shift + r - c, c
 
+    const_ab, const_val = band(const_rows, const_cols), np.asarray(const_vals, dtype=float)
+    template = np.zeros((2 * kl + ku + 1, size * pieces), order="F")
+    template[const_ab] = const_val
+    order_arr, power_arr = np.asarray(src_order), np.asarray(src_power)
     return _Layout(
         s=s,
         pieces=pieces,
         kl=kl,
         ku=ku,
-        const_ab=band(const_rows, const_cols),
-        const_val=np.asarray(const_vals, dtype=float),
+        const_ab=const_ab,
+        const_val=const_val,
         var_ab=band(var_rows, var_cols),
-        var_src=(np.asarray(src_piece), np.asarray(src_order), np.asarray(src_power)),
+        var_src=(np.asarray(src_piece), order_arr, power_arr),
+        band_template=_read_only(template),
+        var_gain=_read_only(_basis_tables(size - 1, size)[0][order_arr, power_arr].copy()),
+        var_exponent=power_arr - order_arr,
         end_rows=np.asarray(end_rows),
         end_piece=np.asarray(end_piece),
         end_order=np.asarray(end_order),
@@ -259,24 +283,26 @@ class MincoTrajectory:
     def _solve(self) -> None:
         lay, size = self._layout, 2 * self._s
         pieces = lay.pieces
-        # End-evaluation matrices: E[i, d, k] = d-th derivative of t^k at T_i.
-        self._end_basis = _basis(self._durations, size - 1, size)
-        band = np.zeros((2 * lay.kl + lay.ku + 1, size * pieces), order="F")
-        band[lay.const_ab] = lay.const_val
-        band[lay.var_ab] = self._end_basis[lay.var_src]
-        lu, piv, info = lapack.dgbtrf(band, lay.kl, lay.ku)
+        # powers[i, m] = T_i^m; a piece scaled to unit time has coefficients c_m T^m.
+        self._powers = self._durations[:, None] ** np.arange(size)
+        self._inverse_powers = 1.0 / self._powers
+        band = lay.band_template.copy(order="F")
+        band[lay.var_ab] = lay.var_gain * self._powers[lay.var_src[0], lay.var_exponent]
+        lu, piv, info = lapack.dgbtrf(band, lay.kl, lay.ku, overwrite_ab=1)
         if info != 0:
             raise ValueError(f"MINCO system is singular (LAPACK info {info}); check durations")
         rhs = np.zeros((size * pieces, 3))
         rhs[lay.head_rows] = self._head.T
         rhs[lay.waypoint_rows] = self._waypoints.T
         rhs[lay.tail_rows] = self._tail.T
-        solution, _ = lapack.dgbtrs(lu, lay.kl, lay.ku, rhs, piv)
+        solution, _ = lapack.dgbtrs(lu, lay.kl, lay.ku, rhs, piv, overwrite_b=1)
         self._lu, self._piv = lu, piv
         self._coefficients = solution.reshape(pieces, size, 3)
         self._coefficients.setflags(write=False)
-        # All derivatives (0..2s-1) of each piece at its end time.
-        self._end_values = np.einsum("idk,ikx->idx", self._end_basis, self._coefficients)
+        self._scaled = self._coefficients * self._powers[:, :, None]
+        # All derivatives (0..2s-1) of each piece at its end time (unit-time basis at 1).
+        ff = _basis_tables(size - 1, size)[0]
+        self._end_values = (ff @ self._scaled) * self._inverse_powers[:, :, None]
 
     # ---- properties ---------------------------------------------------------
 
@@ -399,7 +425,7 @@ class MincoTrajectory:
             The total :class:`MincoGradient`.
 
         """
-        lay, size = self._layout, 2 * self._s
+        lay = self._layout
         grad_c = np.asarray(grad_coefficients, dtype=float)
         if grad_c.shape != self._coefficients.shape:
             raise ValueError(
@@ -408,18 +434,30 @@ class MincoTrajectory:
         grad_t = np.asarray(grad_durations, dtype=float)
         if grad_t.shape != (lay.pieces,):
             raise ValueError(f"grad_durations must have shape ({lay.pieces},), got {grad_t.shape}")
-        adjoint, _ = lapack.dgbtrs(
-            self._lu, lay.kl, lay.ku, grad_c.reshape(size * lay.pieces, 3), self._piv, trans=1
-        )
-        next_derivative = self._end_values[lay.end_piece, lay.end_order + 1]
-        through_system = np.einsum("rx,rx->r", adjoint[lay.end_rows], next_derivative)
-        total_t = grad_t - np.bincount(lay.end_piece, weights=through_system, minlength=lay.pieces)
+        adjoint, total_t = self._adjoint(grad_c, grad_t)
         return MincoGradient(
             head=adjoint[lay.head_rows].T.copy(),
             waypoints=adjoint[lay.waypoint_rows].T.copy(),
             tail=adjoint[lay.tail_rows].T.copy(),
             durations=total_t,
         )
+
+    def _adjoint(self, grad_c: np.ndarray, grad_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(lambda (2sN, 3), dK/dT (N,))`` of :meth:`propagate_gradient`, without input checks."""
+        lay = self._layout
+        adjoint, _ = lapack.dgbtrs(
+            self._lu, lay.kl, lay.ku, grad_c.reshape(-1, 3), self._piv, trans=1, overwrite_b=1
+        )
+        next_derivative = self._end_values[lay.end_piece, lay.end_order + 1]
+        through_system = np.einsum("rx,rx->r", adjoint[lay.end_rows], next_derivative)
+        return adjoint, grad_t - np.bincount(lay.end_piece, weights=through_system, minlength=lay.pieces)
+
+    def _grid_values(self, samples_per_piece: int, max_order: int) -> np.ndarray:
+        """``values (N, K+1, max_order+1, 3)`` of :meth:`grid` (no basis; inner loop)."""
+        unit = _grid_tables(samples_per_piece, max_order, 2 * self._s)[0]
+        raw = unit.reshape(-1, 2 * self._s) @ self._scaled
+        shape = (self._layout.pieces, samples_per_piece + 1, max_order + 1, 3)
+        return raw.reshape(shape) * self._inverse_powers[:, None, : max_order + 1, None]
 
     def grid(self, samples_per_piece: int, max_order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Evaluate derivatives on a uniform grid of ``samples_per_piece + 1`` points per piece.
@@ -435,11 +473,10 @@ class MincoTrajectory:
         """
         if samples_per_piece < 1:
             raise ValueError(f"samples_per_piece must be >= 1, got {samples_per_piece}")
-        fractions = np.arange(samples_per_piece + 1) / samples_per_piece
-        times = self._durations[:, None] * fractions[None, :]
-        basis = _basis(times, max_order, 2 * self._s)
-        values = np.einsum("ikdm,imx->ikdx", basis, self._coefficients)
-        return basis, values, fractions
+        unit, fractions = _grid_tables(samples_per_piece, max_order, 2 * self._s)
+        scale = self._powers[:, None, :] * self._inverse_powers[:, : max_order + 1, None]
+        basis = unit[None] * scale[:, None]
+        return basis, self._grid_values(samples_per_piece, max_order), fractions
 
 
 # --------------------------------------------------------------------------

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from perch_gym import control
+from perch_gym._jit import jit
 from perch_gym.envs import task
 from perch_gym.envs.task import REWARD_TERMS, TaskConfig
 from perch_gym.params import RandomizationRanges, VehicleParams, apply_overrides, check_override
@@ -231,9 +232,10 @@ class PerchEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (4,):
             raise ValueError(f"action must have shape (4,), got {action.shape}")
-        if not np.all(np.isfinite(action)):
+        clipped = np.empty(4)
+        if not _clip_finite(action, clipped):
             raise ValueError(f"action must be finite (no NaN/inf), got {action}")
-        action = np.clip(action, -1.0, 1.0)
+        action = clipped
         physics_error = self.sim.step(action, self._action_index)
         self._previous_action[:] = action
         self._steps += 1
@@ -286,19 +288,17 @@ class PerchEnv(gym.Env):
         return obs, reward, crashed, truncated, info
 
     def _observation(self, state: np.ndarray, pads: np.ndarray) -> np.ndarray:
-        a = math.radians(self.sim.incline_deg)
-        obs = np.concatenate(
-            [
-                state,
-                self.sim.rotor_state[0] / self.sim.params.rotor.max_speed_rad_s,
-                pads,
-                (math.sin(a), math.cos(a)),
-                self._previous_action,
-            ]
-        ).astype(np.float32)
-        if not np.isfinite(obs).all():  # never hand NaN/inf to a learner
-            obs = np.nan_to_num(obs, nan=0.0)
-        np.clip(obs, -_OBS_LIMITS, _OBS_LIMITS, out=obs)
+        obs = np.empty(OBS_SIZE, dtype=np.float32)
+        _fill_observation(
+            state,
+            self.sim.rotor_state[0],
+            self.sim.params.rotor.max_speed_rad_s,
+            pads,
+            math.radians(self.sim.incline_deg),
+            self._previous_action,
+            _OBS_LIMITS,
+            obs,
+        )
         self._last_obs = obs
         return obs.copy()
 
@@ -391,6 +391,32 @@ class PerchEnv(gym.Env):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+
+
+@jit
+def _clip_finite(action: np.ndarray, out: np.ndarray) -> bool:
+    """Clip ``action`` to [-1, 1] into ``out``; False if any element is NaN/inf."""
+    for i in range(action.shape[0]):
+        if not np.isfinite(action[i]):
+            return False
+        out[i] = min(max(action[i], -1.0), 1.0)
+    return True
+
+
+@jit
+def _fill_observation(state, rotor_speed, max_speed, pads, incline_rad, previous_action, limits, out):
+    """Assemble the observation (layout: OBS_SLICES), NaN -> 0, clipped to the space."""
+    values = np.empty(OBS_SIZE)
+    values[0:18] = state
+    values[18:22] = rotor_speed / max_speed
+    for i in range(4):
+        values[22 + i] = 1.0 if pads[i] else 0.0
+    values[26] = math.sin(incline_rad)
+    values[27] = math.cos(incline_rad)
+    values[28:32] = previous_action
+    for i in range(OBS_SIZE):
+        v = 0.0 if np.isnan(values[i]) else values[i]  # never hand NaN to a learner
+        out[i] = min(max(v, -limits[i]), limits[i])
 
 
 def _norm(vector: np.ndarray) -> float:
