@@ -817,6 +817,26 @@ class PerchPlanner:
         self._end = problem.end_position()
         pieces = self.config.num_pieces
         self._n_q = 3 * (pieces - 1)
+        # Normalised violations = scale * (depth, |v|^2, |u|^2, |u|^2, rate^2) + offset:
+        # clearance, speed, thrust max, thrust min, tilt rate.
+        self._violation_scale = np.array(
+            [
+                1.0 / _DEPTH_SCALE_M,
+                1.0 / self._speed2,
+                1.0 / self._thrust_hi2,
+                -1.0 / self._thrust_lo2,
+                1.0 / self._rate2,
+            ]
+        )
+        depth_offset = (problem.clearance_m - self._surface_offset) / _DEPTH_SCALE_M
+        self._violation_offset = np.array([depth_offset, -1.0, -1.0, 1.0, -1.0])
+        k = self.config.samples_per_piece
+        unit, fractions = _grid_tables(k, 4, 2 * self.config.s)
+        trapezoid = np.ones(k + 1)
+        trapezoid[[0, -1]] = 0.5
+        step = self.config.penalty_weight * trapezoid / k  # dP/dT per unit phi, per sample
+        unit_t = np.ascontiguousarray(unit[:, :4].reshape(-1, 2 * self.config.s).T)
+        self._penalty_tables = (step, step * fractions, unit_t)
 
     # ---- decision vector ----------------------------------------------------
 
@@ -874,40 +894,37 @@ class PerchPlanner:
             ``(phi (...), grad (..., 4, 3))`` before the penalty weight.
 
         """
-        pos, vel, acc, jerk = values[..., 0, :], values[..., 1, :], values[..., 2, :], values[..., 3, :]
-        force = acc + GRAVITY * _E_Z
-        v2 = np.einsum("...x,...x->...", vel, vel)
-        f2 = np.einsum("...x,...x->...", force, force)
-        jj = np.einsum("...x,...x->...", jerk, jerk)
-        ju = np.einsum("...x,...x->...", jerk, force)
+        lead = values.shape[:-2]
+        flat = values.reshape(-1, values.shape[-2], 3)
+        # Rows p, v, u = a + g e_z (mass-normalised thrust vector), j.
+        state = flat[:, :4].copy()
+        state[:, 2, 2] += GRAVITY
+        gram = np.einsum("mdx,mex->mde", state, state)
+        vel, force, jerk = state[:, 1], state[:, 2], state[:, 3]
+        f2, ju = gram[:, 2, 2], gram[:, 3, 2]
         inv = 1.0 / f2
-        # Tilt rate^2 = |d/dt (u / |u|)|^2 = (|j|^2 - (j . u)^2 / f2) / f2.
-        rate2 = (jj - ju * ju * inv) * inv
-        depth = pos @ self._plane_normal - self._surface_offset + self.problem.clearance_m
-        # Normalised violations: clearance, speed, thrust max, thrust min, tilt rate.
-        violation = np.stack(
-            [
-                depth / _DEPTH_SCALE_M,
-                v2 / self._speed2 - 1.0,
-                f2 / self._thrust_hi2 - 1.0,
-                1.0 - f2 / self._thrust_lo2,
-                rate2 / self._rate2 - 1.0,
-            ],
-            axis=-1,
-        )
-        phi, dphi = _cubic(violation)
-        d_depth, d_v2, d_hi, d_lo, d_rate2 = np.moveaxis(dphi, -1, 0)
-        d_f2 = d_hi / self._thrust_hi2 - d_lo / self._thrust_lo2
-        w_rate = d_rate2 / self._rate2
+        # Quantities whose affine images are the normalised violations: depth, |v|^2,
+        # |u|^2 (max and min thrust) and the tilt rate^2 = |d/dt (u / |u|)|^2
+        # = (|j|^2 - (j . u)^2 / f2) / f2.
+        raw = np.empty((flat.shape[0], 5))
+        raw[:, 0] = state[:, 0] @ self._plane_normal
+        raw[:, 1] = gram[:, 1, 1]
+        raw[:, 2] = f2
+        raw[:, 3] = f2
+        raw[:, 4] = (gram[:, 3, 3] - ju * ju * inv) * inv
+        phi, dphi = _cubic(raw * self._violation_scale + self._violation_offset)
+        dphi *= self._violation_scale
+        d_f2 = dphi[:, 2] + dphi[:, 3]
+        w_rate = dphi[:, 4]
         inv2 = inv * inv
-        grad = np.empty(values.shape[:-2] + (4, 3))
-        grad[..., 0, :] = (d_depth / _DEPTH_SCALE_M)[..., None] * self._plane_normal
-        grad[..., 1, :] = (2.0 * d_v2 / self._speed2)[..., None] * vel
-        coef_force = 2.0 * d_f2 + w_rate * (4.0 * ju * ju * inv2 * inv - 2.0 * jj * inv2)
-        coef_jerk = -2.0 * w_rate * ju * inv2
-        grad[..., 2, :] = coef_force[..., None] * force + coef_jerk[..., None] * jerk
-        grad[..., 3, :] = (2.0 * w_rate * inv)[..., None] * jerk + coef_jerk[..., None] * force
-        return phi.sum(axis=-1), grad
+        coef_jerk = (-2.0 * w_rate * ju * inv2)[:, None]
+        coef_force = 2.0 * d_f2 + w_rate * (4.0 * ju * ju * inv2 * inv - 2.0 * gram[:, 3, 3] * inv2)
+        grad = np.empty((flat.shape[0], 4, 3))
+        grad[:, 0] = dphi[:, :1] * self._plane_normal
+        grad[:, 1] = (2.0 * dphi[:, 1:2]) * vel
+        grad[:, 2] = coef_force[:, None] * force + coef_jerk * jerk
+        grad[:, 3] = (2.0 * w_rate * inv)[:, None] * jerk + coef_jerk * force
+        return phi.sum(axis=-1).reshape(lead), grad.reshape(lead + (4, 3))
 
     def penalty(self, traj: MincoTrajectory) -> tuple[float, np.ndarray, np.ndarray]:
         """Weighted, time-integrated penalty and its partial gradients.
@@ -918,19 +935,19 @@ class PerchPlanner:
 
         """
         k = self.config.samples_per_piece
-        basis, values, fractions = traj.grid(k, 4)
+        values = traj._grid_values(k, 4)
         phi, grad = self._sample_penalty(values)
-        trapezoid = np.ones(k + 1)
-        trapezoid[[0, -1]] = 0.5
-        durations = traj.durations
-        weight = self.config.penalty_weight
-        step = weight * trapezoid / k  # dP/dT per unit phi, per sample
-        omega = durations[:, None] * step[None, :]
-        grad_c = np.einsum("ikdm,ikdx->imx", basis[:, :, :4], omega[:, :, None, None] * grad)
+        durations = traj._durations
+        step, step_frac, unit_t = self._penalty_tables
+        # Sample (i, j) weighs durations[i] * step[j]; a piece scaled to unit time has
+        # dP/d(c_m T^m) = sum_jd unit[j, d, m] T^-d w_ij dP/dp^(d)_ij.
+        weighted = grad * (durations[:, None] * step)[:, :, None, None]
+        weighted *= traj._inverse_powers[:, None, :4, None]
+        grad_c = (unit_t @ weighted.reshape(durations.size, -1, 3)) * traj._powers[:, :, None]
         # d/dT_i through the sample times t = frac T_i: dphi/dt = grad . next derivative.
         dphi_dt = np.einsum("ikdx,ikdx->ik", grad, values[:, :, 1:5])
-        grad_t = phi @ step + np.sum(omega * fractions[None, :] * dphi_dt, axis=1)
-        return float(np.sum(omega * phi)), grad_c, grad_t
+        grad_t = phi @ step + durations * (dphi_dt @ step_frac)
+        return float(durations @ (phi @ step)), grad_c, grad_t
 
     # ---- objective ------------------------------------------------------------------
 

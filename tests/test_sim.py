@@ -159,3 +159,23 @@ def test_hover_speed_formula():
 def test_substeps_must_be_whole(control_dt, physics_dt):
     with pytest.raises(ValueError, match="dt"):
         compute_n_substeps(control_dt, physics_dt)
+
+
+def test_wind_pushes_a_vehicle_at_rest():
+    sim = QuadSim()
+    sim.set_plane(0.0)
+    sim.set_wind(np.array([5.0, 0.0, 0.0]))  # the paper's 5 m/s fan
+    sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)
+    sim.step(np.zeros(4), 2)
+    expected = 0.5 * 1.225 * 0.03 * 25.0 / sim.mass_kg  # m/s^2 along the wind
+    assert sim.data.qvel[0] / sim.time_s == pytest.approx(expected, rel=0.02)
+
+
+def test_vehicle_overrides_reach_the_model_and_the_physics():
+    params = apply_overrides(VehicleParams(), {"pad_friction": 0.6, "ceiling_a0": 1.6})
+    sim = QuadSim(params, physics_dt=0.002, control_dt=0.002)
+    np.testing.assert_allclose(sim.model.geom_friction[sim.pad_geom_ids, 0], 0.6)
+    radius = sim.params.rotor.prop_radius_m
+    place_facing_plane(sim, 0.0, 0.5 * radius, rotor_speed=2000.0)
+    sim.step(np.full(4, 0.5), 2)
+    np.testing.assert_allclose(sim.proximity_gain(), 0.5 + 0.5 * math.sqrt(1.0 + 1.6 * 4.0 / 8.0), rtol=1e-3)
