@@ -94,9 +94,18 @@ class DragParams:
 
 @dataclass(frozen=True)
 class ContactParams:
-    """Guard-pad contact with the board (rubber tape on acrylic)."""
+    """Guard-pad contact with the board (rubber tape on acrylic).
+
+    Tangential limit per pad ``mu N + A / 4``: Coulomb friction plus an optional
+    load-independent adhesive shear ``A`` (total over the four pads; PHYSICS.md
+    "Contact"). MuJoCo has only Coulomb friction, so with ``A > 0`` each pad's
+    friction coefficient is set every control step from its last normal force,
+    ``mu_eff = min(mu + A / (4 N), pad_friction_cap)``.
+    """
 
     pad_friction: float = 1.0  # Coulomb mu; estimate (literature 0.5-1.2)
+    pad_adhesion_n: float = 0.0  # N, total adhesive shear A; 0 = plain Coulomb (first cut)
+    pad_friction_cap: float = 4.0  # upper bound of mu_eff when A > 0 (light contact)
 
 
 @dataclass(frozen=True)
@@ -153,6 +162,8 @@ _LIMITS: dict[str, tuple[float, float]] = {
     "drag_area_m2": (0.0, 1.0),
     "air_density": (0.0, 2.0),
     "pad_friction": (0.0, 5.0),
+    "pad_adhesion_n": (0.0, 50.0),
+    "pad_friction_cap": (0.1, 10.0),
     "mass_kg": (0.2, 5.0),
 }
 

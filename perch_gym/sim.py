@@ -416,10 +416,20 @@ class QuadSim:
             self._out,
         )
         self.energy_j += self._out[_OUT_ENERGY]
+        if self.params.contact.pad_adhesion_n > 0.0:
+            self._update_pad_friction()
         warnings = int(d.warning.number[_INSTABILITY_WARNINGS].sum())
         unstable = warnings != self._warnings_seen
         self._warnings_seen = warnings
         return bool(self._out[_OUT_ERROR]) or unstable
+
+    def _update_pad_friction(self) -> None:
+        """Adhesive shear as an effective friction coefficient per pad (see ContactParams)."""
+        contact = self.params.contact
+        normal = self.pad_normal_forces()
+        share = contact.pad_adhesion_n / 4.0
+        mu = np.minimum(contact.pad_friction + share / np.maximum(normal, 1e-6), contact.pad_friction_cap)
+        self.model.geom_friction[self.pad_geom_ids, 0] = mu
 
     # -------------------------------------------------------------- accessors
     @property
@@ -493,16 +503,21 @@ class QuadSim:
                     state.body_contact = True
         return state
 
-    def board_normal_force(self) -> float:
-        """Total normal force (N) of the pads on the board."""
+    def pad_normal_forces(self) -> np.ndarray:
+        """Normal force (N) of each guard pad on the board, (4,)."""
         d = self.data
-        total, wrench = 0.0, np.zeros(6)
+        forces, wrench = np.zeros(4), np.zeros(6)
         for i in range(d.ncon):
             g1, g2 = d.contact.geom[i]
-            if self.board_geom_id in (g1, g2) and (self.is_pad[g1] or self.is_pad[g2]):
+            pad = g1 if self.is_pad[g1] else g2
+            if self.is_pad[pad] and self.board_geom_id in (g1, g2):
                 mujoco.mj_contactForce(self.model, d, i, wrench)
-                total += wrench[0]
-        return total
+                forces[self.pad_index[pad]] += wrench[0]
+        return forces
+
+    def board_normal_force(self) -> float:
+        """Total normal force (N) of the pads on the board."""
+        return float(self.pad_normal_forces().sum())
 
 
 @dataclasses.dataclass

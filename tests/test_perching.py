@@ -72,3 +72,32 @@ def test_ground_rests_with_rotors_off(sim):
     assert np.linalg.norm(history[-1][0] - history[10][0]) < 1e-3
     assert sim.power_w() == pytest.approx(sim.params.power.avionics_power_w)
     assert sim.board_normal_force() == pytest.approx(sim.mass_kg * GRAVITY, rel=0.02)
+
+
+def test_135_slope_with_rotors_off_needs_adhesion():
+    """Coulomb mu = 1 sits exactly at the 45-deg friction limit of a 135 deg slope;
+    an adhesive shear A = 0.5 m g (PHYSICS.md's fit) holds it still."""
+    from perch_gym.params import VehicleParams, apply_overrides
+
+    weight = 1.131 * GRAVITY
+    sticky = QuadSim(apply_overrides(VehicleParams(), {"pad_adhesion_n": 0.5 * weight}))
+    set_perched(sticky, 135.0, 0.0)
+    history = hold_command(sticky, 0.0, 5.0)
+    assert all(pads.all() for _, pads in history[10:])
+    assert abs(history[-1][0][1] - history[10][0][1]) < 1e-3  # < 1 mm down the slope in 5 s
+    # The effective coefficient stands for mu0 N + A/4 per pad.
+    normal = sticky.pad_normal_forces()
+    mu = sticky.model.geom_friction[sticky.pad_geom_ids, 0]
+    np.testing.assert_allclose(mu * normal, 1.0 * normal + 0.5 * weight / 4, rtol=0.05)
+
+
+def test_wall_adhesion_lowers_the_thrust_needed():
+    from perch_gym.params import VehicleParams, apply_overrides
+
+    weight = 1.131 * GRAVITY
+    sticky = QuadSim(apply_overrides(VehicleParams(), {"pad_adhesion_n": 0.5 * weight}))
+    command = command_for_thrust(sticky, 0.7 * weight, perched_gain(sticky))  # mu N + A = 1.2 W
+    set_perched(sticky, 90.0, command)
+    history = hold_command(sticky, command, 3.0)
+    assert all(pads.all() for _, pads in history[10:])
+    assert abs(history[-1][0][1] - history[10][0][1]) < 2e-3
