@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from perch_gym.validation import check_number
 
 GRAVITY = 9.81  # m/s^2, world -z
 AIR_DENSITY = 1.225  # kg/m^3, ISA sea level
@@ -194,14 +195,7 @@ def check_override(name: str, value: Any) -> float:
     """
     if name not in _LIMITS:
         raise ValueError(f"vehicle: unknown parameter {name!r}; allowed: {', '.join(override_names())}")
-    lo, hi = _LIMITS[name]
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"vehicle[{name!r}] must be a number in [{lo}, {hi}], got {value!r}") from None
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"vehicle[{name!r}] must be in [{lo}, {hi}], got {value!r}")
-    return value
+    return check_number(f"vehicle[{name!r}]", value, *_LIMITS[name])
 
 
 def apply_overrides(params: VehicleParams, overrides: dict[str, Any]) -> VehicleParams:

@@ -19,6 +19,7 @@ from perch_gym.envs.task import REWARD_TERMS, TaskConfig
 from perch_gym.params import RandomizationRanges, VehicleParams, apply_overrides, check_override
 from perch_gym.physics.wind import wind_vector
 from perch_gym.sim import QuadSim, compute_n_substeps
+from perch_gym.validation import check_number, check_vector3
 
 # Observation layout: name -> slice (all float32, plane frame unless stated).
 OBS_SLICES: dict[str, slice] = {
@@ -115,14 +116,14 @@ class PerchEnv(gym.Env):
         **task_overrides: Any,
     ) -> None:
         self._incline_range = _check_incline(incline_deg)
-        self.plane_yaw_deg = _check_number("plane_yaw_deg", plane_yaw_deg, -360.0, 360.0)
-        self.plane_offset = _check_vector("plane_offset", plane_offset, 2.0)
+        self.plane_yaw_deg = check_number("plane_yaw_deg", plane_yaw_deg, -360.0, 360.0)
+        self.plane_offset = check_vector3("plane_offset", plane_offset, 2.0)
         if action_type not in control.ACTION_TYPES:
             raise ValueError(f"action_type must be one of {control.ACTION_TYPES}, got {action_type!r}")
         self.action_type = action_type
         self._action_index = control.ACTION_TYPES.index(action_type)
-        wind_speed = _check_number("wind_speed", wind_speed, 0.0, 20.0)
-        wind_dir_deg = _check_number("wind_dir_deg", wind_dir_deg, -360.0, 360.0)
+        wind_speed = check_number("wind_speed", wind_speed, 0.0, 20.0)
+        wind_dir_deg = check_number("wind_dir_deg", wind_dir_deg, -360.0, 360.0)
         self.randomize = bool(randomize)
         self.vehicle = dict(vehicle or {})
         self._nominal_params = apply_overrides(VehicleParams(), self.vehicle)
@@ -138,8 +139,8 @@ class PerchEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
-        self.width = int(_check_number("width", width, 16, 4096))
-        self.height = int(_check_number("height", height, 16, 4096))
+        self.width = int(check_number("width", width, 16, 4096))
+        self.height = int(check_number("height", height, 16, 4096))
         self.ranges = RandomizationRanges()
 
         self.sim = QuadSim(
@@ -430,34 +431,14 @@ def _perch_distance(position: np.ndarray) -> float:
     )
 
 
-def _check_number(name: str, value: Any, lo: float, hi: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}") from None
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
-    return value
-
-
-def _check_vector(name: str, value: Any, limit: float) -> np.ndarray:
-    try:
-        vector = np.asarray(value, dtype=np.float64).reshape(3)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}] m, got {value!r}") from None
-    if not (np.all(np.isfinite(vector)) and np.all(np.abs(vector) <= limit)):
-        raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}] m, got {value!r}")
-    return vector
-
-
 def _check_incline(value: Any) -> tuple[float, float]:
     if isinstance(value, (tuple, list)) and len(value) == 2:
-        lo = _check_number("incline_deg", value[0], 0.0, 180.0)
-        hi = _check_number("incline_deg", value[1], 0.0, 180.0)
+        lo = check_number("incline_deg", value[0], 0.0, 180.0)
+        hi = check_number("incline_deg", value[1], 0.0, 180.0)
         if lo > hi:
             raise ValueError(f"incline_deg range must have lo <= hi, got {value!r}")
         return lo, hi
-    angle = _check_number("incline_deg", value, 0.0, 180.0)
+    angle = check_number("incline_deg", value, 0.0, 180.0)
     return angle, angle
 
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perch_gym.validation import check_number
+
 REWARD_TERMS = ("progress", "alignment", "contact", "perched", "power", "crash")
 
 
@@ -53,14 +55,7 @@ _RANGES: dict[str, tuple[float, float]] = {
 
 def check_task_value(name: str, value: float) -> float:
     """Validate one TaskConfig override; raise ValueError naming the allowed range."""
-    lo, hi = _RANGES.get(name, (-math.inf, math.inf))
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}") from None
-    if not (math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
-    return value
+    return check_number(name, value, *_RANGES.get(name, (-math.inf, math.inf)))
 
 
 def reward_progress(distance_before: float, distance_now: float) -> float:

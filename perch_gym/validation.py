@@ -1,0 +1,30 @@
+"""Argument checks that name the parameter and its allowed range."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+
+def check_number(name: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """Return ``value`` as a finite float in [lo, hi]; raise ValueError naming ``name`` otherwise."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}") from None
+    if not (math.isfinite(number) and lo <= number <= hi):
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    return number
+
+
+def check_vector3(name: str, value: Any, limit: float) -> np.ndarray:
+    """Return ``value`` as 3 finite floats within +-limit; raise ValueError naming ``name`` otherwise."""
+    try:
+        vector = np.asarray(value, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}], got {value!r}") from None
+    if not (np.all(np.isfinite(vector)) and np.all(np.abs(vector) <= limit)):
+        raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}], got {value!r}")
+    return vector
