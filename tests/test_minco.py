@@ -187,6 +187,20 @@ def test_bad_inputs_raise_value_error(kwargs: dict, match: str) -> None:
         MincoTrajectory(args["head"], args["tail"], args["waypoints"], args["durations"], s=args.get("s", 3))
 
 
+@pytest.mark.parametrize("s", [3, 4])
+def test_grid_matches_evaluate_and_basis_1e9(s: int) -> None:
+    """The unit-time grid (the planner's inner loop) equals direct evaluation."""
+    rng = np.random.default_rng(7)
+    traj = MincoTrajectory(*_random_problem(rng, s, 3), s=s)
+    basis, values, fractions = traj.grid(5, 4)
+    starts = traj.joint_times[:-1]
+    for i, (start, length) in enumerate(zip(starts, traj.durations)):
+        times = np.minimum(start + fractions * length, traj.duration)
+        for order in range(5):
+            np.testing.assert_allclose(values[i, :, order], traj.evaluate(times, order), atol=1e-9)
+    np.testing.assert_allclose(np.einsum("ikdm,imx->ikdx", basis, traj.coefficients), values, atol=1e-9)
+
+
 def test_evaluate_outside_trajectory_raises() -> None:
     traj = MincoTrajectory(np.zeros((3, 3)), np.ones((3, 3)), np.zeros((3, 0)), [1.0])
     with pytest.raises(ValueError, match="t must lie"):
@@ -316,6 +330,23 @@ def test_paper_case_reaches_target_attitude_under_2_s_from_hover(paper_plans: di
     np.testing.assert_allclose(plan.sample(plan.duration).p, plan.problem.end_position(), atol=1e-9)
 
 
+# Best known minima of J + rho T + P for the paper cases; the worse local minima that other
+# settings fall into sit at >= 600 (wall) and >= 379 (slopes).
+@pytest.mark.parametrize(("incline", "best"), [(90.0, 560.06), (45.0, 361.18), (135.0, 361.18)])
+def test_paper_case_reaches_best_known_minimum(paper_plans: dict, incline: float, best: float) -> None:
+    assert paper_plans[incline].cost <= 1.005 * best
+
+
+def test_wall_cold_plans_from_perturbed_starts_stay_in_the_good_basin() -> None:
+    planner = PerchPlanner(PerchProblem(incline_deg=90.0, mass_kg=MASS_KG))
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        plan = planner.plan(start=planner.problem.start_position() + rng.uniform(-0.03, 0.03, 3))
+        assert plan.converged
+        assert plan.cost < 580.0
+        _assert_within_limits_on_dense_grid(plan)
+
+
 def test_sample_shapes_and_clamping(paper_plans: dict) -> None:
     plan = paper_plans[45.0]
     p, v, a, j, thrust, quaternion, body_rates = plan.sample(np.array([0.0, 0.5, 10.0]))
@@ -333,6 +364,7 @@ def test_warm_start_from_perturbed_start_converges_fast(paper_plans: dict) -> No
     warm = planner.plan(start=start, warm_start=plan)
     cold = planner.plan(start=start)
     assert warm.converged
+    assert warm.iterations < cold.iterations / 2
     _assert_within_limits_on_dense_grid(warm)
     assert warm.cost == pytest.approx(cold.cost, rel=2e-2)
     np.testing.assert_allclose(warm.sample(0.0).p, start, atol=1e-12)
