@@ -82,6 +82,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
         rows.append([f"env step, {kind}", rate, rate / raw, rate / aviary])
     for label, key in (
         ("gymnasium async vector env, 2 workers", "vector_async_2_workers_steps_per_s"),
+        ("gymnasium sync vector env, 2 envs", "vector_sync_2_envs_steps_per_s"),
         ("SB3 SubprocVecEnv, 2 workers", "sb3_subproc_2_workers_steps_per_s"),
     ):
         if results[key] is not None:

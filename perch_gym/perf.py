@@ -45,14 +45,17 @@ def _timed_steps(step, n_steps: int, repeats: int) -> float:
 
 
 def env_rate(action_type: str, n_steps: int, repeats: int) -> float:
-    """Env steps/s through ``gymnasium.make`` (resets on episode end included)."""
+    """Env steps/s through ``gymnasium.make``, in 2 s episodes (the resets included)."""
     env = gym.make(ENV_ID, action_type=action_type)
     env.reset(seed=0)
     action = _HOVER_ACTIONS[action_type]
 
+    counter = [0]
+
     def step() -> None:
         _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
+        counter[0] += 1
+        if terminated or truncated or counter[0] % 200 == 0:  # 2 s episodes: open-loop hover drifts
             env.reset()
 
     for _ in range(200):  # warm-up: numba cache load, allocator
@@ -63,28 +66,44 @@ def env_rate(action_type: str, n_steps: int, repeats: int) -> float:
 
 
 def sim_and_raw_rates(n_steps: int, repeats: int) -> dict[str, float]:
-    """QuadSim.step and raw mj_step(nstep=substeps) rates on one model, timed in turn."""
+    """QuadSim.step and raw mj_step(nstep=substeps) rates on one model, timed in turn.
+
+    Both start from the same hover and are put back there every 2 s of
+    simulated time, so both are timed in the same regime (free flight, no
+    contacts) rather than wherever an open-loop drift takes them.
+    """
     env = gym.make(ENV_ID, action_type="rates")
     env.reset(seed=0)
     sim = env.unwrapped.sim
     action, index = _HOVER_ACTIONS["rates"].astype(np.float64), ACTION_TYPES.index("rates")
-    start_state = (sim.data.qpos.copy(), sim.data.qvel.copy())
+    position, quat = sim.data.qpos[:3].copy(), sim.data.qpos[3:7].copy()
+    counter = [0]
+
+    def restart_every_2_s() -> bool:
+        counter[0] += 1
+        return counter[0] % 200 == 0
 
     def sim_step() -> None:
         sim.step(action, index)
+        if restart_every_2_s():
+            sim.reset(position, quat)
+
+    def hover_raw() -> None:
+        sim.reset(position, quat)
+        sim.data.ctrl[:4] = sim.mass_kg * 9.81 / 4  # rotor thrusts that hold it: hover
+        sim.data.ctrl[4:] = 0.0
 
     def raw_step() -> None:
         mujoco.mj_step(sim.model, sim.data, sim.n_substeps)
+        if restart_every_2_s():
+            hover_raw()
 
     sim_step()
     sim_rate = raw_rate = 0.0
     for _ in range(repeats):  # alternate, so a busy moment hurts both alike
-        sim.data.qpos[:], sim.data.qvel[:] = start_state
+        sim.reset(position, quat)
         sim_rate = max(sim_rate, _timed_steps(sim_step, n_steps, 1))
-        sim.data.qpos[:], sim.data.qvel[:] = start_state
-        sim.data.ctrl[:4] = sim.mass_kg * 9.81 / 4  # hovering: the same (empty) contact set is timed
-        sim.data.ctrl[4:] = 0.0
-        sim.data.xfrc_applied[:] = 0.0
+        hover_raw()
         raw_rate = max(raw_rate, _timed_steps(raw_step, n_steps, 1))
     env.close()
     return {"sim_steps_per_s": sim_rate, "raw_mj_step_per_s": raw_rate, "substeps": sim.n_substeps}
@@ -133,9 +152,9 @@ def sb3_subproc_rate(num_envs: int, n_steps: int) -> float | None:
     return rate
 
 
-def vector_rate(num_envs: int, n_steps: int) -> float:
-    """Total env steps/s of an async vector env with ``num_envs`` worker processes."""
-    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="async")
+def vector_rate(num_envs: int, n_steps: int, mode: str = "async") -> float:
+    """Total env steps/s of a Gymnasium vector env (``async``: one worker process per env)."""
+    envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode=mode)
     envs.reset(seed=0)
     actions = np.tile(_HOVER_ACTIONS["rates"], (num_envs, 1))
     for _ in range(100):
@@ -173,6 +192,7 @@ def run(n_steps: int = 5000, repeats: int = 3, progress: Any = None) -> dict[str
     }
     vector_steps = max(n_steps // 2, 500)
     results["vector_async_2_workers_steps_per_s"] = vector_rate(2, vector_steps)
+    results["vector_sync_2_envs_steps_per_s"] = vector_rate(2, vector_steps, mode="sync")
     tick()
     results["sb3_subproc_2_workers_steps_per_s"] = sb3_subproc_rate(2, vector_steps)
     tick()
