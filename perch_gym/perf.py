@@ -141,21 +141,18 @@ def sb3_subproc_rate(num_envs: int, n_steps: int) -> float | None:
     # "module:id" makes each worker import perch_gym (and so register the ids) first.
     envs = make_vec_env(f"perch_gym:{ENV_ID}", n_envs=num_envs, vec_env_cls=SubprocVecEnv)
     envs.reset()
-    actions = np.tile(_HOVER_ACTIONS["rates"], (num_envs, 1))
-    for _ in range(100):
-        envs.step(actions)
-    start = time.perf_counter()
-    for _ in range(n_steps):
-        envs.step(actions)
-    rate = num_envs * n_steps / (time.perf_counter() - start)
-    envs.close()
-    return rate
+    return _vector_throughput(envs, num_envs, n_steps)
 
 
 def vector_rate(num_envs: int, n_steps: int, mode: str = "async") -> float:
     """Total env steps/s of a Gymnasium vector env (``async``: one worker process per env)."""
     envs = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode=mode)
     envs.reset(seed=0)
+    return _vector_throughput(envs, num_envs, n_steps)
+
+
+def _vector_throughput(envs: Any, num_envs: int, n_steps: int) -> float:
+    """Total steps/s of a vector env (autoresetting) under hover actions; closes it."""
     actions = np.tile(_HOVER_ACTIONS["rates"], (num_envs, 1))
     for _ in range(100):
         envs.step(actions)
