@@ -42,7 +42,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     paths = write_demo_outputs(result, out)
     print(
         f"incline {args.incline:.0f} deg: flew {result['seconds_flown']:.2f} s, crashed={result['crashed']}, "
-        f"final rotor gap {result['final_distance_m'] - 0.03:.3f} m, "
+        f"final rotor gap {result['final_rotor_gap_m']:.3f} m, "
         f"proximity gain {result['final_gain']:.3f}, "
         f"mean power {result['mean_power_w']:.1f} W (hover {result['hover_power_w']:.1f} W)"
     )

@@ -45,7 +45,7 @@ def run_demo(
     obs, info = env.reset(seed=seed)
     sim = env.unwrapped.sim
     start = obs[OBS_SLICES["position"]].astype(np.float64)
-    goal = np.array([0.0, 0.0, -(approach_gap + 0.03)])  # rotor disks approach_gap from the board
+    goal = np.array([0.0, 0.0, -(approach_gap + sim.rotor_height_m)])  # rotor disks approach_gap away
     controller = HoverController(sim.mass_kg, sim.params.rotor.max_thrust_n, start)
     frames, series = [], {k: [] for k in ("time_s", "distance_m", "power_w", "gain", "tilt_deg")}
     n_steps = round(seconds / env.unwrapped.config.control_dt)
@@ -76,6 +76,7 @@ def run_demo(
         "seconds_flown": series["time_s"][-1],
         "crashed": info["crashed"],
         "final_distance_m": series["distance_m"][-1],
+        "final_rotor_gap_m": series["distance_m"][-1] - sim.rotor_height_m,
         "final_gain": series["gain"][-1],
         "mean_power_w": float(np.mean(series["power_w"])),
         "hover_power_w": info["hover_power_w"],

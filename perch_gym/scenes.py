@@ -11,7 +11,6 @@ import numpy as np
 from perch_gym.results import save_figure_atomic
 
 _SCENES = {"ceiling": 0.0, "wall": 90.0, "ground": 180.0}
-_PAD_HEIGHT_M = 0.048
 
 
 def perched_frame(incline_deg: float, width: int, height: int) -> np.ndarray:
@@ -23,7 +22,7 @@ def perched_frame(incline_deg: float, width: int, height: int) -> np.ndarray:
     sim = env.unwrapped.sim
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, sim.plane_rot.reshape(9))
-    sim.reset(sim.plane_centre - sim.plane_rot[:, 2] * _PAD_HEIGHT_M, quat)
+    sim.reset(sim.plane_centre - sim.plane_rot[:, 2] * sim.pad_height_m, quat)
     frame = env.render()
     env.close()
     return frame

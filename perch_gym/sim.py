@@ -21,7 +21,7 @@ import numpy as np
 from perch_gym import control
 from perch_gym._jit import jit, mj_step1, mj_step2
 from perch_gym.frames import plane_rotation
-from perch_gym.params import ASSETS_DIR, VEHICLE_BODY, VehicleParams, nominal_mass_kg
+from perch_gym.params import ASSETS_DIR, VEHICLE_BODY, VehicleParams
 from perch_gym.physics import power as power_model
 from perch_gym.physics.proximity import rotor_gain
 from perch_gym.physics.rotor import reaction_torque, step_speed, target_speed, thrust
@@ -274,6 +274,11 @@ class QuadSim:
         self.is_pad[self.pad_geom_ids] = True
         self.pad_index = np.full(m.ngeom, -1)
         self.pad_index[self.pad_geom_ids] = np.arange(4)
+        # Heights above the centre of mass along body +z, read from the MJCF.
+        com_z = m.body_ipos[self.body_id, 2]
+        pad_tops = m.geom_pos[self.pad_geom_ids, 2] + m.geom_size[self.pad_geom_ids, 2]
+        self.pad_height_m = float(pad_tops.max() - com_z)  # guard contact surface
+        self.rotor_height_m = float(m.site_pos[self.rotor_site_ids, 2].mean() - com_z)  # rotor disks
         # Views into MjData (their memory never moves).
         d = self.data
         self._body_rot = d.xmat[self.body_id]
@@ -294,7 +299,7 @@ class QuadSim:
         self.inertia = m.body_inertia[self.body_id].copy()
         rotor = params.rotor
         self.efficiency = params.power.efficiency or power_model.calibrated_efficiency(
-            rotor, params.power, nominal_mass_kg()
+            rotor, params.power, self._nominal_mass
         )
         self.hover_power_w = power_model.hover_power(rotor, params.power, mass, self.efficiency)
         site_xy = m.site_pos[self.rotor_site_ids, :2] - m.body_ipos[self.body_id, :2]

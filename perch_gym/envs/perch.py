@@ -37,7 +37,6 @@ _OBS_LIMITS = np.array(
     [5.0] * 3 + [30.0] * 3 + [1.0] * 9 + [50.0] * 3 + [1.0] * 4 + [1.0] * 4 + [1.0] * 2 + [1.0] * 4,
     dtype=np.float32,
 )
-_PAD_HEIGHT_M = 0.048  # guard contact surface above the centre of mass (quadrotor.xml)
 
 
 class PerchEnv(gym.Env):
@@ -202,7 +201,7 @@ class PerchEnv(gym.Env):
         self._perched_time = 0.0
         self._was_touching = False
         state = self.sim.plane_state_vector()
-        self._distance = _perch_distance(state[0:3])
+        self._distance = _perch_distance(state[0:3], self.sim.pad_height_m)
         obs = self._observation(state, np.zeros(4, dtype=bool))
         info = self._info(state, np.zeros(4, dtype=bool), False, False, dict.fromkeys(REWARD_TERMS, 0.0))
         return obs, info
@@ -268,12 +267,14 @@ class PerchEnv(gym.Env):
         )
         self._perched_time = self._perched_time + cfg.control_dt if perched else 0.0
 
-        distance = _perch_distance(position)
+        distance = _perch_distance(position, self.sim.pad_height_m)
         dt = cfg.control_dt
         terms = {
             "progress": cfg.w_progress * task.reward_progress(self._distance, distance),
             "alignment": cfg.w_alignment
-            * task.reward_alignment(cos_tilt, -position[2] - _PAD_HEIGHT_M, cfg.alignment_length_m, dt),
+            * task.reward_alignment(
+                cos_tilt, -position[2] - self.sim.pad_height_m, cfg.alignment_length_m, dt
+            ),
             "contact": cfg.w_contact * task.reward_contact(contacts.pads_on_board, dt),
             "perched": cfg.w_perched * task.reward_perched(perched, dt),
             "power": cfg.w_power * task.cost_power(self.sim.power_w(), self.sim.hover_power_w, dt),
@@ -424,11 +425,9 @@ def _norm(vector: np.ndarray) -> float:
     return math.sqrt(float(vector[0]) ** 2 + float(vector[1]) ** 2 + float(vector[2]) ** 2)
 
 
-def _perch_distance(position: np.ndarray) -> float:
+def _perch_distance(position: np.ndarray, pad_height: float) -> float:
     """Distance (m) from the centre of mass to where it sits when perched at the board centre."""
-    return math.sqrt(
-        float(position[0]) ** 2 + float(position[1]) ** 2 + float(position[2] + _PAD_HEIGHT_M) ** 2
-    )
+    return math.sqrt(float(position[0]) ** 2 + float(position[1]) ** 2 + float(position[2] + pad_height) ** 2)
 
 
 def _check_incline(value: Any) -> tuple[float, float]:
