@@ -159,6 +159,7 @@ class PerchEnv(gym.Env):
         self._previous_action = np.zeros(4, dtype=np.float32)
         self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
         self._max_steps = int(round(self.config.max_episode_seconds / self.config.control_dt))
+        self._perch_cos_tilt = math.cos(math.radians(self.config.perch_tilt_deg))
 
     @staticmethod
     def _make_config(**overrides: Any) -> TaskConfig:
@@ -262,7 +263,7 @@ class PerchEnv(gym.Env):
             contacts.pads_on_board.all()
             and not contacts.pad_elsewhere
             and not contacts.body_contact
-            and cos_tilt >= math.cos(math.radians(cfg.perch_tilt_deg))
+            and cos_tilt >= self._perch_cos_tilt
             and _norm(velocity) < cfg.perch_speed_m_s
         )
         self._perched_time = self._perched_time + cfg.control_dt if perched else 0.0
