@@ -205,7 +205,7 @@ class PerchPlanner:
 
     Objective: ``J + rho * sum(T) + w * sum_samples dt * sum_k max(g_k, 0)^3``
     over the normalised violations g_k of the speed, thrust (min and max),
-    tilt-rate and surface-clearance limits.
+    tilt-rate, surface-clearance and least-height limits.
 
     Args:
         problem: the perching problem.
@@ -232,8 +232,8 @@ class PerchPlanner:
         self._end = problem.end_position()
         pieces = self.config.num_pieces
         self._n_q = 3 * (pieces - 1)
-        # Normalised violations = scale * (depth, |v|^2, |u|^2, |u|^2, rate^2) + offset:
-        # clearance, speed, thrust max, thrust min, tilt rate.
+        # Normalised violations = scale * (depth, |v|^2, |u|^2, |u|^2, rate^2, height) + offset:
+        # clearance, speed, thrust max, thrust min, tilt rate, least height.
         self._violation_scale = np.array(
             [
                 1.0 / _DEPTH_SCALE_M,
@@ -241,10 +241,12 @@ class PerchPlanner:
                 1.0 / self._thrust_hi2,
                 -1.0 / self._thrust_lo2,
                 1.0 / self._rate2,
+                -1.0 / _DEPTH_SCALE_M,
             ]
         )
         depth_offset = (problem.clearance_m - self._surface_offset) / _DEPTH_SCALE_M
-        self._violation_offset = np.array([depth_offset, -1.0, -1.0, 1.0, -1.0])
+        floor = -1e3 if problem.min_height_m is None else problem.min_height_m
+        self._violation_offset = np.array([depth_offset, -1.0, -1.0, 1.0, -1.0, floor / _DEPTH_SCALE_M])
         k = self.config.samples_per_piece
         unit, fractions = grid_tables(k, 4, 2 * self.config.s)
         trapezoid = np.ones(k + 1)
@@ -273,8 +275,9 @@ class PerchPlanner:
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
         """L-BFGS-B boxes: free waypoints and tau; boxed normal speed and thrust."""
-        free = [(None, None)] * (self._n_q + self.config.num_pieces + 2)
-        return free + [(0.0, self.problem.max_terminal_normal_speed_m_s), self._terminal_thrust]
+        free = [(None, None)] * (self._n_q + self.config.num_pieces + 1)
+        slide = (None, self.problem.max_terminal_slide_m_s)
+        return free + [slide, (0.0, self.problem.max_terminal_normal_speed_m_s), self._terminal_thrust]
 
     def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         pieces, n_q = self.config.num_pieces, self._n_q
@@ -324,12 +327,13 @@ class PerchPlanner:
         # Quantities whose affine images are the normalised violations: depth, |v|^2,
         # |u|^2 (max and min thrust) and the tilt rate^2 = |d/dt (u / |u|)|^2
         # = (|j|^2 - (j . u)^2 / f2) / f2.
-        raw = np.empty((flat.shape[0], 5))
+        raw = np.empty((flat.shape[0], 6))
         raw[:, 0] = state[:, 0] @ self._plane_normal
         raw[:, 1] = gram[:, 1, 1]
         raw[:, 2] = f2
         raw[:, 3] = f2
         raw[:, 4] = (jj - ju * ju * inv) * inv
+        raw[:, 5] = state[:, 0, 2]
         phi, dphi = _cubic(raw * self._violation_scale + self._violation_offset)
         scale = self._violation_scale if weights is None else weights.reshape(-1, 1) * self._violation_scale
         dphi *= scale
@@ -344,6 +348,7 @@ class PerchPlanner:
         sym[:, 3, 3] = 2.0 * w_rate
         grad = sym @ state
         grad[:, 0] = dphi[:, :1] * self._plane_normal
+        grad[:, 0, 2] += dphi[:, 5]
         return phi.sum(axis=-1).reshape(lead), grad.reshape(lead + (4, 3))
 
     def penalty(self, traj: MincoTrajectory) -> tuple[float, np.ndarray, np.ndarray]:

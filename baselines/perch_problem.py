@@ -18,6 +18,17 @@ import numpy as np
 from perch_gym.frames import plane_rotation
 from perch_gym.params import GRAVITY, RotorParams
 
+# The paper's three cases split at these inclines (Sec. II-B): (b) below
+# CASE_A_FROM_DEG, (a) up to CASE_C_ABOVE_DEG, (c) beyond.
+CASE_A_FROM_DEG = 60.0
+CASE_C_ABOVE_DEG = 120.0
+# Above this incline the trajectory flies reversed thrust (the upside-down
+# solution the paper uses in case c). A positive-thrust tilt toward a plane
+# past the vertical pushes the vehicle down it: the planner's plans stay inside
+# the limits up to about 100 deg and violate them at 105-120 deg (measured);
+# from 95 deg on, the reversed plan is feasible and cheaper.
+REVERSED_TRAJECTORY_ABOVE_DEG = 95.0
+
 
 @dataclass(frozen=True)
 class PerchLimits:
@@ -65,10 +76,17 @@ class PerchProblem:
             ``fall_reserve_m * sin(alpha)``, leaving room for the slide under
             gravity's in-plane component during the following steps, m.
         clearance_m: the path must stay this far from the surface, m.
+        min_height_m: the path must stay above this world height, m, or
+            None (no bound). Near a wall the fastest plans swing the vehicle
+            down before they throw it at the plane; this keeps them off the floor.
         max_terminal_normal_speed_m_s: the end velocity along plane +z
             (towards the surface) is free in ``[0, this]``, m/s; the
-            following MPC step brakes it (paper Sec. II-B-2). The tangential
-            components are free.
+            following MPC step brakes it (paper Sec. II-B-2).
+        max_terminal_slide_m_s: bound on the end velocity down the slope
+            (plane +y), m/s, or None (free, like the plane-x component). The
+            scripted policy bounds it: once parallel to a steep plane nothing
+            but friction stops the slide, so the trajectory should end near
+            the top of its arc.
         mass_kg: vehicle mass, kg; None = :func:`perch_gym.params.nominal_mass_kg`
             (read from the MJCF, resolved only when needed).
         limits: the :class:`PerchLimits`.
@@ -83,7 +101,9 @@ class PerchProblem:
     standoff_m: float = 0.2
     fall_reserve_m: float = 0.3
     clearance_m: float = 0.1
+    min_height_m: float | None = None
     max_terminal_normal_speed_m_s: float = 1.0
+    max_terminal_slide_m_s: float | None = None
     mass_kg: float | None = None
     limits: PerchLimits = field(default_factory=PerchLimits)
     rotor: RotorParams = field(default_factory=RotorParams)
@@ -110,20 +130,28 @@ class PerchProblem:
                 "max_terminal_normal_speed_m_s must be in [0, 10] m/s, "
                 f"got {self.max_terminal_normal_speed_m_s!r}"
             )
+        if self.min_height_m is not None and not math.isfinite(self.min_height_m):
+            raise ValueError(f"min_height_m must be None or finite, got {self.min_height_m!r}")
+        if self.max_terminal_slide_m_s is not None and not (
+            math.isfinite(self.max_terminal_slide_m_s) and -5.0 <= self.max_terminal_slide_m_s <= 10.0
+        ):
+            raise ValueError(
+                f"max_terminal_slide_m_s must be None or in [-5, 10] m/s, got {self.max_terminal_slide_m_s!r}"
+            )
         if self.mass_kg is not None and not (0.2 <= self.mass_kg <= 5.0):
             raise ValueError(f"mass_kg must be in [0.2, 5.0], got {self.mass_kg!r}")
 
     @property
     def case(self) -> str:
         """Paper case: "a" (60-120 deg), "b" (< 60 deg) or "c" (> 120 deg)."""
-        if self.incline_deg > 120.0:
+        if self.incline_deg > CASE_C_ABOVE_DEG:
             return "c"
-        return "a" if self.incline_deg >= 60.0 else "b"
+        return "a" if self.incline_deg >= CASE_A_FROM_DEG else "b"
 
     @property
     def thrust_sign(self) -> int:
-        """+1 in cases a/b, -1 (reversed thrust) in case c."""
-        return -1 if self.case == "c" else 1
+        """Thrust sign of the trajectory: -1 (reversed) above ``REVERSED_TRAJECTORY_ABOVE_DEG``, else +1."""
+        return -1 if self.incline_deg > REVERSED_TRAJECTORY_ABOVE_DEG else 1
 
     @property
     def rotation(self) -> np.ndarray:

@@ -1,8 +1,8 @@
 """A scripted position-hold policy that drives the perching envs from their observations.
 
 :class:`HoverController` turns a plane-frame position error into a ``rates``
-action through the cascade's two-solution thrust choice
-(:func:`perch_gym.control.choose_thrust_attitude`), and speaks SB3's
+action through the cascade's outer loops (:class:`perch_gym.cascade.CascadeController`,
+shared with the scripted perching pipeline), and speaks SB3's
 ``predict`` so that anything that evaluates a trained model evaluates it too.
 """
 
@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from perch_gym.control import ControllerGains, choose_thrust_attitude, rates_from_attitude
+from perch_gym.cascade import CascadeController
+from perch_gym.control import ControllerGains
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
 from perch_gym.params import GRAVITY
 
@@ -47,25 +48,14 @@ class HoverController:
         self.target = np.asarray(target, dtype=np.float64)
         self.gains = gains or ControllerGains()
         self.kp, self.kd = kp, kd
+        hover_fraction = mass_kg * GRAVITY / (4.0 * max_thrust_n)
+        self.cascade = CascadeController(hover_fraction, "rates", self.gains, kp=kp, kd=kd)
 
     def action(
         self, position: np.ndarray, velocity: np.ndarray, plane_rot_body: np.ndarray, up_in_plane: np.ndarray
     ) -> np.ndarray:
         """Rates action [collective, p, q, r] in [-1, 1] (all vectors in the plane frame)."""
-        accel = self.kp * (self.target - position) - self.kd * velocity
-        thrust_vector = accel + GRAVITY * up_in_plane
-        body_z = plane_rot_body[:, 2]
-        magnitude, axis = choose_thrust_attitude(thrust_vector, body_z)
-        # Only the component along the current body axis helps right now.
-        collective = self.mass_kg * magnitude * max(float(np.dot(axis, body_z)), 0.0)
-        collective /= 4.0 * self.max_thrust_n
-        rates = np.empty(3)
-        rates_from_attitude(plane_rot_body.reshape(9), axis, 0.0, self.gains.attitude_gain, rates)
-        # Keep the nose along plane x: yaw rate from (body x cross plane x) . body z.
-        bx, bz = plane_rot_body[:, 0], body_z
-        rates[2] = 2.0 * float(bx[2] * bz[1] - bx[1] * bz[2])
-        scaled = rates / np.asarray(self.gains.max_rate_rad_s)
-        return np.clip(np.concatenate([[collective], scaled]), -1.0, 1.0).astype(np.float32)
+        return self.cascade.track(position, velocity, plane_rot_body, up_in_plane, self.target)
 
     def predict(
         self,

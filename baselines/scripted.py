@@ -1,0 +1,361 @@
+"""The paper's scripted perching pipeline as a policy: trajectory -> MPC -> throttle (Sec. II-B).
+
+:class:`ScriptedPerchPolicy` drives a ``PerchEnv`` from its observations only,
+through SB3's ``predict``, so ``evaluate_policy`` and the benchmark treat it
+like a trained model. Per episode it runs these phases:
+
+1. ``flip`` (only where the trajectory flies reversed thrust, inclines above
+   :data:`~perch_gym.baselines.perch_problem.REVERSED_TRAJECTORY_ABOVE_DEG`):
+   a half turn about plane x toward the board into reversed-thrust hover —
+   the paper's upside-down solution, which the planner's reversed-thrust
+   plan starts from;
+2. ``trajectory``: a MINCO perching trajectory
+   (:mod:`perch_gym.baselines.perch_planner`), planned once from the current
+   state and tracked with its feed-forward acceleration and body rates;
+3. ``mpc``: the perching adjustment (:mod:`perch_gym.baselines.mpc`) with the
+   case's thrust sign: positive in case (b), reversed in (a) — and in (c),
+   where the paper has no MPC: it brings the vehicle from the trajectory's
+   standoff to the plane the same way;
+4. ``throttle``: from the first pad contact, the throttle search of
+   :mod:`perch_gym.baselines.throttle` with zero rate commands.
+
+Cases come from the incline alone (:attr:`PerchProblem.case`, 60 and 120 deg);
+the plan is made in a frame that turns with the plane, so plane yaw and offset
+change nothing. The planner cannot end a positive-thrust tilt past about
+100 deg (the thrust would push the vehicle down the plane faster than the
+speed limit allows: measured infeasible at 105-120 deg); above 95 deg the
+trajectory therefore flies the reversed solution after the flip, as case (c)
+does, and case (a)'s MPC keeps its reversed thrust.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from perch_gym.baselines.mpc import MpcConfig, PerchMpc
+from perch_gym.baselines.perch_planner import PerchPlan, PlannerConfig, plan_perch
+from perch_gym.baselines.perch_problem import REVERSED_TRAJECTORY_ABOVE_DEG, PerchLimits, PerchProblem
+from perch_gym.baselines.throttle import ThrottleConfig, ThrottleController
+from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, up_in_plane
+from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
+from perch_gym.frames import plane_rotation
+from perch_gym.params import GRAVITY
+from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
+
+PHASES = ("flip", "settle", "trajectory", "brake", "mpc", "throttle")
+_POS, _VEL, _ROT = OBS_SLICES["position"], OBS_SLICES["velocity"], OBS_SLICES["rotation"]
+_RATES, _PADS, _INCLINE = OBS_SLICES["body_rates"], OBS_SLICES["guard_contacts"], OBS_SLICES["incline"]
+_PLANE_Z = np.array([0.0, 0.0, 1.0])  # the perched attitude's body +z, plane frame
+
+
+@dataclass(frozen=True)
+class ScriptedConfig:
+    """Settings of the scripted pipeline (all phases).
+
+    Attributes:
+        limits: the trajectory's kinematic limits.
+        planner: the MINCO optimiser's settings.
+        standoff_m: the trajectory ends this far (pads to plane) from the surface, m.
+        slide_at_wall_m_s, slide_lead_s: the trajectory's end velocity down
+            the slope is at most ``slide_at_wall - slide_lead g sin(a) max(cos(a), 0)``
+            m/s. Once the vehicle lies parallel to the plane only friction stops
+            its slide, and on an overhang (0 < a < 90 deg) the normal force that
+            friction needs is the thrust less gravity's pull off the plane: there
+            the plan must end moving up the slope, so that gravity has brought
+            the slide near zero by the time the guards touch. (Chosen over a
+            sweep of 45 and 90 deg perches.)
+        terminal_normal_speed_m_s: bound on its end speed toward the plane, m/s.
+        max_drop_m: the trajectory stays above its start height less this,
+            m (or above the end point, where that is lower).
+        mpc: the perching MPC's settings.
+        throttle: the throttle search's settings.
+        flip_lead_rad: during the flip, the attitude target leads body +z by
+            at most this angle about the flip axis (a steady roll at the rate limit).
+        flip_done_rad: the flip ends within this angle of the reversed hover attitude.
+        attitude_lead_s: the attitude references (thrust direction, body
+            rates) are taken this far ahead on the plan, s: the rotors' lag
+            and the rate loop otherwise leave the tilt behind the plan.
+        brake_rate_rad_s, max_brake_seconds: before the MPC starts, the
+            terminal attitude is held with the trajectory's thrust sign until
+            the tilt rate is below this (at most that long): a rotor reversal
+            leaves no torque to stop a turn, which would carry on past the
+            plane's attitude.
+        settle_seconds: reversed hover after the flip, before the plan starts, s.
+        flip_climb_m: the flip holds a point this far above where it began, m
+            (it loses height while the thrust is horizontal).
+
+    """
+
+    limits: PerchLimits = field(default_factory=PerchLimits)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    standoff_m: float = 0.15
+    slide_at_wall_m_s: float = 0.5
+    slide_lead_s: float = 0.6
+    max_drop_m: float = 0.4
+    terminal_normal_speed_m_s: float = 0.6
+    attitude_lead_s: float = 0.06
+    mpc: MpcConfig = field(default_factory=MpcConfig)
+    throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
+    flip_lead_rad: float = math.radians(60.0)
+    flip_done_rad: float = math.radians(20.0)
+    settle_seconds: float = 0.4
+    brake_rate_rad_s: float = 1.0
+    max_brake_seconds: float = 0.15
+    flip_climb_m: float = 0.3
+    reverse_in_case_a: bool = True
+    position_gain: float = 4.0
+    velocity_gain: float = 3.0
+
+
+def _rotate(vector: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues: ``vector`` turned by ``angle`` about the unit ``axis``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return vector * c + np.cross(axis, vector) * s + axis * float(axis @ vector) * (1.0 - c)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, float(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b)))))
+
+
+class ScriptedPerchPolicy:
+    """The paper's perching pipeline behind SB3's ``predict``.
+
+    Args:
+        env: the (wrapped or bare) ``PerchEnv`` this policy drives; read once
+            for its constants (action type, control period, rotor curve,
+            pad height, inner-loop gains) — during episodes only the
+            observation is used.
+        config: :class:`ScriptedConfig`.
+
+    Attributes:
+        diagnostics: one dict per step of the current episode: ``time_s``,
+            ``phase``, ``case``, ``throttle_phase``, ``throttle``, ``t_min``,
+            ``mpc_solve_time_s``, ``mpc_status``, ``mpc_feasible``,
+            ``plan_solve_time_s``.
+
+    """
+
+    def __init__(self, env: Any, config: ScriptedConfig | None = None) -> None:
+        base = getattr(env, "unwrapped", env)
+        action_type = getattr(base, "action_type", None)
+        if action_type not in ("rates", "attitude"):
+            raise ValueError(
+                f"ScriptedPerchPolicy needs action_type 'rates' or 'attitude', got {action_type!r}"
+            )
+        self.action_type = action_type
+        self.config = config or ScriptedConfig()
+        self.dt = float(base.dt)
+        params = base.sim.params
+        self.curve = float(params.rotor.thrust_curve)
+        self.reverse_ratio = float(params.rotor.reverse_thrust_ratio)
+        self.pad_height_m = float(base.sim.pad_height_m)
+        self.gains = base.sim.gains
+        self.diagnostics: list[dict[str, Any]] = []
+        self._started = False
+
+    # ----------------------------------------------------------- episode
+    def reset(self) -> None:
+        """Forget the episode: the next observation starts a new one."""
+        self._started = False
+        self.diagnostics = []
+
+    def _begin(self, obs: np.ndarray) -> None:
+        sin_a, cos_a = (float(v) for v in obs[_INCLINE])
+        self.incline_deg = min(max(math.degrees(math.atan2(sin_a, cos_a)), 0.0), 180.0)
+        self.up = up_in_plane(sin_a, cos_a)
+        self.rotation = plane_rotation(self.incline_deg)  # plan frame (world, yaw 0) from plane
+        self.hover_fraction = min(max(hover_fraction_from_rotors(obs), 0.05), 0.95)
+        self.hover_throttle = command_for_fraction(self.hover_fraction, self.curve)
+        self.cascade = CascadeController(
+            self.hover_fraction,
+            self.action_type,
+            self.gains,
+            reverse_ratio=self.reverse_ratio,
+            kp=self.config.position_gain,
+            kd=self.config.velocity_gain,
+        )
+        self.problem_case = PerchProblem(incline_deg=self.incline_deg).case
+        self.trajectory_sign = -1 if self.incline_deg > REVERSED_TRAJECTORY_ABOVE_DEG else 1
+        reversed_mpc = self.problem_case == "c" or (
+            self.problem_case == "a" and self.config.reverse_in_case_a
+        )
+        self.mpc_sign = -1 if reversed_mpc else 1
+        max_specific = GRAVITY / self.hover_fraction  # all rotors at full thrust, m/s^2
+        self.max_specific = max_specific
+        mpc_config = replace(self.config.mpc, dt=self.dt, max_thrust=min(0.9 * max_specific, 100.0))
+        self.mpc = PerchMpc(self.incline_deg, self.mpc_sign, mpc_config)
+        self.throttle = ThrottleController(self.hover_throttle, self.dt, self.config.throttle)
+        self.time_s = 0.0
+        self.phase_start_s = 0.0
+        self.plan: PerchPlan | None = None
+        self.plan_time_s = 0.0
+        self.hold_point = np.asarray(obs[_POS], dtype=np.float64).copy()
+        self._flip_axis: np.ndarray | None = None
+        self.phase = "flip" if self.trajectory_sign < 0 else "trajectory"
+        if self.phase == "trajectory":
+            self._plan(obs)
+        else:
+            self.hold_point = self.hold_point - self.config.flip_climb_m * (-self.up)
+        self._started = True
+
+    def _enter(self, phase: str) -> None:
+        self.phase, self.phase_start_s = phase, self.time_s
+
+    def _plan(self, obs: np.ndarray) -> None:
+        """Plan the MINCO trajectory from the current state to the standoff point."""
+        p = self.rotation @ np.asarray(obs[_POS], dtype=np.float64)
+        v = self.rotation @ np.asarray(obs[_VEL], dtype=np.float64)
+        limits = replace(self.config.limits, max_thrust_m_s2=0.85 * self.max_specific)
+        standoff = self.config.standoff_m + self.pad_height_m
+        end_height = float((self.rotation @ np.array([0.0, 0.0, -standoff]))[2])
+        problem = PerchProblem(
+            min_height_m=min(float(p[2]) - self.config.max_drop_m, end_height - 0.1),
+            incline_deg=self.incline_deg,
+            start_distance_m=max(float(-obs[_POS][2]), self.config.standoff_m + 0.05),
+            standoff_m=standoff,
+            # The path keeps the pads at least half the standoff off the surface.
+            clearance_m=self.pad_height_m + 0.5 * self.config.standoff_m,
+            max_terminal_slide_m_s=self._slide_bound(),
+            max_terminal_normal_speed_m_s=self.config.terminal_normal_speed_m_s,
+            limits=limits,
+            mass_kg=1.0,  # unused: the thrust limit is given in m/s^2
+        )
+        start = np.zeros((3, self.config.planner.s))
+        start[:, 0], start[:, 1] = p, v
+        began = time.perf_counter()
+        self.plan = plan_perch(problem, self.config.planner, start=start)
+        self.plan_time_s = time.perf_counter() - began
+        self._enter("trajectory")
+
+    def _slide_bound(self) -> float:
+        alpha = math.radians(self.incline_deg)
+        pull_off = GRAVITY * math.sin(alpha) * abs(math.cos(alpha))
+        return self.config.slide_at_wall_m_s - self.config.slide_lead_s * pull_off
+
+    # --------------------------------------------------------------- act
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """SB3's ``predict`` for one observation ``(32,)``: ``(action, state)``.
+
+        ``episode_start`` truthy (or the first call) starts a new episode. The
+        policy keeps its own phase machine, so ``state`` is handed back as
+        given; it is always deterministic.
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.shape != (OBS_SIZE,):
+            raise ValueError(
+                "ScriptedPerchPolicy drives one env: observation must have shape "
+                f"({OBS_SIZE},), got {obs.shape}"
+            )
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.reset()
+        if not self._started:
+            self._begin(obs)
+        action = self._act(obs)
+        self.time_s += self.dt
+        return action, state
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        p, v = obs[_POS], obs[_VEL]
+        rot = obs[_ROT].reshape(3, 3)
+        pads_on = int(np.count_nonzero(obs[_PADS] > 0.5))
+        record: dict[str, Any] = {"time_s": self.time_s, "case": self.problem_case}
+        if pads_on and self.phase != "throttle":
+            self._enter("throttle")
+            self.throttle.reset()
+        if self.phase == "flip":
+            action = self._flip(p, v, rot)
+        elif self.phase == "settle":
+            action = self.cascade.track(p, v, rot, self.up, self.hold_point, sign=-1)
+            if self.time_s - self.phase_start_s >= self.config.settle_seconds:
+                self._plan(obs)
+                record["plan_solve_time_s"] = self.plan_time_s
+        elif self.phase == "trajectory":
+            t = self.time_s - self.phase_start_s
+            if t >= self.plan.duration:
+                self._enter("brake")
+                action = self._brake(p, v, rot, obs, record)
+            else:
+                action = self._track(t, p, v, rot)
+        elif self.phase == "brake":
+            action = self._brake(p, v, rot, obs, record)
+        elif self.phase == "mpc":
+            action = self._mpc(p, v, rot, record)
+        else:
+            throttle = self.throttle.step(p, v, pads_on)
+            fraction = thrust_fraction(throttle, self.curve) if throttle > 0.0 else 0.0
+            if self.throttle.phase in ("push", "recover"):
+                # While pressing on (perhaps on two guards), turn flat onto all four.
+                action = self.cascade.axis_action(fraction * GRAVITY / self.hover_fraction, _PLANE_Z, rot)
+            else:
+                action = np.array([fraction, 0.0, 0.0, 0.0], dtype=np.float32)
+            record.update(throttle=throttle, throttle_phase=self.throttle.phase, t_min=self.throttle.t_min)
+        record["phase"] = self.phase
+        self.diagnostics.append(record)
+        return action
+
+    def _flip(self, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Half turn to the reversed hover attitude, about plane x, toward the board."""
+        body_z, target = rot[:, 2], -self.up
+        if self._flip_axis is None:
+            axis = np.array([1.0, 0.0, 0.0])
+            # Turn so that body +z swings through the board's side (plane +z).
+            if float(np.cross(body_z, np.array([0.0, 0.0, 1.0])) @ axis) < 0.0:
+                axis = -axis
+            self._flip_axis = axis
+        remaining = _angle(body_z, target)
+        if remaining <= self.config.flip_done_rad:
+            self._enter("settle")
+            return self.cascade.track(p, v, rot, self.up, self.hold_point, sign=-1)
+        lead = min(self.config.flip_lead_rad, remaining)
+        axis_des = _rotate(body_z, self._flip_axis, lead) if remaining > self.config.flip_lead_rad else target
+        accel = self.cascade.kp * (self.hold_point - p) - self.cascade.kd * v
+        thrust = float((accel + GRAVITY * self.up) @ body_z)  # signed: the part the rotors can give now
+        return self.cascade.axis_action(thrust, axis_des, rot)
+
+    def _track(self, t: float, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        ref = self.plan.sample(t)
+        ahead = self.plan.sample(t + self.config.attitude_lead_s)
+        back = self.rotation.T  # plan frame -> plane frame
+        return self.cascade.track(
+            p,
+            v,
+            rot,
+            self.up,
+            back @ ref.p,
+            back @ ref.v,
+            back @ ahead.a,
+            sign=self.trajectory_sign,
+            rates_feedforward=np.asarray(ahead.body_rates),
+        )
+
+    def _brake(self, p, v, rot, obs, record) -> np.ndarray:
+        """Hold the plane's attitude with the trajectory's thrust until the turn has stopped; then the MPC."""
+        tilt_rate = float(np.linalg.norm(obs[_RATES][:2]))
+        waited = self.time_s - self.phase_start_s
+        if self.trajectory_sign == self.mpc_sign or (
+            tilt_rate < self.config.brake_rate_rad_s or waited >= self.config.max_brake_seconds
+        ):
+            self._enter("mpc")
+            self.mpc.start()
+            return self._mpc(p, v, rot, record)
+        return self.cascade.axis_action(self.trajectory_sign * self.config.mpc.min_thrust, _PLANE_Z, rot)
+
+    def _mpc(self, p: np.ndarray, v: np.ndarray, rot: np.ndarray, record: dict[str, Any]) -> np.ndarray:
+        state = np.array([p[2] + self.pad_height_m, v[2], p[1], v[1], p[0], v[0]])
+        result = self.mpc.solve(state)
+        record.update(
+            mpc_solve_time_s=result.solve_time_s, mpc_status=result.status, mpc_feasible=result.feasible
+        )
+        force = np.array([result.u[2], result.u[1], result.u[0]])  # (x, y, z) of the plane frame
+        return self.cascade.force_action(force, rot, sign=self.mpc_sign)
