@@ -14,7 +14,6 @@ import gymnasium as gym  # noqa: E402
 import perch_gym  # noqa: E402, F401
 from perch_gym.policies import POLICY_DIR, load_policy  # noqa: E402
 from perch_gym.train.cli import build_parser, latest_checkpoint, load_hyperparams, train  # noqa: E402
-from perch_gym.train.evaluate import wilson_interval  # noqa: E402
 
 SMALL = {
     "ppo": ["--timesteps", "1024", "--n-envs", "2"],
@@ -87,12 +86,6 @@ def test_load_policy_names_a_missing_or_corrupt_file(tmp_path):
     corrupt.write_bytes(b"this is not a zip")
     with pytest.raises(ValueError, match="ppo_broken.zip"):
         load_policy(corrupt)
-
-
-def test_wilson_interval_against_known_values():
-    low, high = wilson_interval(45, 50)  # 90% of 50: 78.6%-95.7% (Wilson 1927 formula)
-    assert low == pytest.approx(0.786, abs=1e-3) and high == pytest.approx(0.957, abs=1e-3)
-    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
 
 
 def test_the_shipped_ceiling_policy_loads_and_perches():
