@@ -1,0 +1,156 @@
+"""The paper's gust test: position RMSE under a 5 m/s wind for 25 s, perched and hovering.
+
+The paper (Sec. V) puts a fan 1 m from the vehicle and turns it on for 25 s,
+once while the vehicle hovers and once while it is perched: hovering RMSE
+0.06 m, perched 0.003 m. Here the wind is the simulator's uniform wind
+(``QuadSim.set_wind``), horizontal and along the plane's x axis — the one
+horizontal direction that lies in the plane at every incline — so that it
+shears the perched vehicle along the surface, as a fan beside the board
+would, and pushes the hovering one sideways. The RMSE is that of the
+plane-frame position about its mean over the window
+(:func:`perch_gym.baselines.metrics.position_rmse_m`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from perch_gym.baselines.metrics import position_rmse_m
+from perch_gym.hover import HoverController
+
+GUST_SPEED_M_S = 5.0  # the paper's fan
+GUST_SECONDS = 25.0  # how long the paper's fan blew
+PERCHED_BEFORE_GUST_S = 1.0  # perched this long without a break before the fan starts
+PERCH_DEADLINE_S = 15.0  # a policy that has not perched by then fails the perched test
+
+PolicyFactory = Callable[[Any], Any]  # env -> object with SB3's predict
+
+
+def gust_wind(env: Any, speed_m_s: float) -> np.ndarray:
+    """World wind vector: ``speed_m_s`` along the plane's x axis (horizontal and in the plane)."""
+    return speed_m_s * env.unwrapped.sim.plane_rot[:, 0].copy()
+
+
+def gust_episode_seconds(
+    seconds: float = GUST_SECONDS,
+    perch_deadline_s: float = PERCH_DEADLINE_S,
+    settle_s: float = PERCHED_BEFORE_GUST_S,
+) -> float:
+    """The ``max_episode_seconds`` an env needs for :func:`perched_gust_test`."""
+    return perch_deadline_s + settle_s + seconds + 0.5
+
+
+def act(policy: Any, obs: np.ndarray, first: bool) -> tuple[np.ndarray, float]:
+    """One deterministic ``predict`` (``episode_start`` on an episode's first step) and its wall time, s."""
+    start = time.perf_counter()
+    action, _ = policy.predict(obs, None, np.array([first]), True)
+    return np.asarray(action, dtype=np.float32).reshape(4), time.perf_counter() - start
+
+
+def _check_length(env: Any, needed_s: float) -> None:
+    limit = env.unwrapped.config.max_episode_seconds
+    if limit < needed_s - 1e-9:
+        raise ValueError(f"max_episode_seconds must be >= {needed_s:g} s for this gust test, got {limit:g}")
+
+
+def perched_gust_test(
+    env: Any,
+    policy_factory: PolicyFactory,
+    seed: int,
+    speed_m_s: float = GUST_SPEED_M_S,
+    seconds: float = GUST_SECONDS,
+    perch_deadline_s: float = PERCH_DEADLINE_S,
+    settle_s: float = PERCHED_BEFORE_GUST_S,
+) -> dict[str, Any]:
+    """Perch without wind, then once perched ``settle_s`` without a break blow for ``seconds``.
+
+    Args:
+        env: a PerchEnv (wrapped or not), with no wind and ``max_episode_seconds`` at least
+            :func:`gust_episode_seconds`.
+        policy_factory: builds the policy from ``env`` (``ScriptedPerchPolicy`` is one;
+            ``lambda env: loaded_model`` for an SB3 policy).
+        seed: the reset seed.
+        speed_m_s: wind speed, m/s.
+        seconds: the gust window, s.
+        perch_deadline_s: the policy must have perched by this time, s (and then stay ``settle_s``).
+        settle_s: perched time without a break before the gust, s.
+
+    Returns:
+        ``perched`` (it perched in time), ``held`` (no crash in the window), ``rmse_m``
+        (None unless both), ``gust_start_s``, ``error_m`` (distance from the window's
+        mean position, every ``error_dt_s``) and ``compute_s`` (predict wall times).
+
+    """
+    _check_length(env, perch_deadline_s + settle_s + seconds)
+    policy = policy_factory(env)
+    obs, info = env.reset(seed=seed)
+    env.unwrapped.sim.set_wind(np.zeros(3))
+    perched_since, gust_start, window, compute = None, None, [], []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action, wall = act(policy, obs, not compute)
+        compute.append(wall)
+        obs, _, terminated, truncated, info = env.step(action)
+        now = float(info["time_s"])
+        if gust_start is None:
+            perched_since = (perched_since if perched_since is not None else now) if info["perched"] else None
+            if perched_since is not None and now - perched_since >= settle_s - 1e-9:
+                gust_start = now
+                env.unwrapped.sim.set_wind(gust_wind(env, speed_m_s))
+            elif now >= perch_deadline_s + settle_s:
+                break
+            continue
+        window.append(np.array(info["position"], dtype=float))
+        if now - gust_start >= seconds - 1e-9:
+            break
+    env.unwrapped.sim.set_wind(np.zeros(3))
+    held = gust_start is not None and not info["crashed"] and len(window) >= round(seconds / env.unwrapped.dt)
+    return _gust_result(gust_start is not None, held, gust_start, window, compute, env.unwrapped.dt)
+
+
+def hover_gust_test(
+    env: Any, seed: int, speed_m_s: float = GUST_SPEED_M_S, seconds: float = GUST_SECONDS
+) -> dict[str, Any]:
+    """The hovering reference: the :class:`HoverController` holds the start point, wind on for ``seconds``.
+
+    Returns the same keys as :func:`perched_gust_test` (``perched`` is always True: no perch is asked).
+    """
+    _check_length(env, seconds)
+    if env.unwrapped.action_type != "rates":
+        raise ValueError(f"the hover test needs action_type='rates', got {env.unwrapped.action_type!r}")
+    obs, info = env.reset(seed=seed)
+    sim = env.unwrapped.sim
+    controller = HoverController(sim.mass_kg, sim.params.rotor.max_thrust_n, np.array(info["position"]))
+    sim.set_wind(gust_wind(env, speed_m_s))
+    window, compute = [], []
+    terminated = truncated = False
+    while not (terminated or truncated) and len(window) < round(seconds / env.unwrapped.dt):
+        action, wall = act(controller, obs, not compute)
+        compute.append(wall)
+        obs, _, terminated, truncated, info = env.step(action)
+        window.append(np.array(info["position"], dtype=float))
+    sim.set_wind(np.zeros(3))
+    return _gust_result(True, not info["crashed"] and not terminated, 0.0, window, compute, env.unwrapped.dt)
+
+
+ERROR_EVERY = 10  # steps between stored samples of the error series
+
+
+def _gust_result(
+    perched: bool, held: bool, gust_start: float | None, window: list, compute: list, dt: float
+) -> dict:
+    positions = np.array(window).reshape(-1, 3)
+    error = np.linalg.norm(positions - positions.mean(axis=0), axis=1) if len(window) else np.zeros(0)
+    return {
+        "perched": bool(perched),
+        "held": bool(held),
+        "rmse_m": position_rmse_m(positions) if held else None,
+        "gust_start_s": gust_start,
+        "error_m": error[::ERROR_EVERY].round(6).tolist(),
+        "error_dt_s": ERROR_EVERY * dt,
+        "compute_s": compute,
+    }
