@@ -1,15 +1,16 @@
 """The ``perch-gym`` command line (also ``python -m perch_gym``).
 
-Subcommands: ``demo`` (the main job until the baseline benchmark lands),
+Subcommands: ``benchmark`` (every policy at every incline, with statistics,
+figures and videos), ``demo`` (the main job until the baseline benchmark lands),
 ``calibrate`` (fit the vehicle's estimated constants to perching
 measurements), ``perf`` (throughput and planning-time benchmark), ``plan``
 (MINCO perching trajectories for the paper's example planes), ``scenes``
 (pictures of the ceiling, wall and ground scenes), ``train`` (SB3 training
 with checkpoints and resume), ``curves`` (learning curves of a training run).
-This module only parses the
-arguments and calls each command's module (``demo``, ``calibration``,
-``perf``, ``baselines.planning_report``, ``scenes``, ``train``), which writes its files
-under ``--out``.
+This module only parses the arguments and calls each command's module
+(``demo``, ``calibration``, ``perf``, ``baselines.planning_report``,
+``baselines.benchmark``, ``scenes``, ``train``), which writes its files under
+``--out``.
 """
 
 from __future__ import annotations
@@ -109,6 +110,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     return train_main(args=args)
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    """Evaluate the policies at every incline and condition (exit 2 if a policy file failed)."""
+    from perch_gym.baselines.benchmark import main as benchmark_main
+
+    return benchmark_main(args)
+
+
 def cmd_curves(args: argparse.Namespace) -> int:
     """Plot the learning curves of training runs."""
     from perch_gym.train.curves import plot_curves
@@ -125,10 +133,23 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
     build_train_parser(parser)
 
 
+def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
+    """``perch-gym benchmark``'s arguments, defined once beside the benchmark."""
+    from perch_gym.baselines.benchmark import add_arguments
+
+    add_arguments(parser)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``perch-gym``."""
     parser = argparse.ArgumentParser(prog="perch-gym", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
+
+    benchmark = sub.add_parser(
+        "benchmark", help="scripted and SB3 policies at every incline, nominal and under the gust"
+    )
+    _add_benchmark_arguments(benchmark)
+    benchmark.set_defaults(func=cmd_benchmark)
 
     demo = sub.add_parser("demo", help="fly the hover/approach demo, optionally to a video")
     demo.add_argument(

@@ -1,0 +1,154 @@
+"""From per-episode results to the benchmark's records, cross-incline aggregates and matrices.
+
+A record is one policy x incline x condition cell: its success rate with the
+95 % Wilson interval and the mean (with count and standard deviation) of
+every per-episode metric over the episodes where it is defined. The
+aggregates across inclines follow rliable (:mod:`perch_gym.stats`), with
+each episode's success (0 or 1) as the score, episodes as runs and inclines
+as tasks. An episode whose policy raised counts as a failure.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from perch_gym.stats import (
+    iqm,
+    probability_of_improvement,
+    stratified_bootstrap_ci,
+    wilson_interval,
+)
+
+NOMINAL_METRICS = (
+    "time_to_perch_s",
+    "tilt_time_s",
+    "impact_speed_m_s",
+    "perched_power_w",
+    "hover_power_w",
+    "power_saving",
+    "energy_to_perch_plus_2s_j",
+    "compute_ms_per_step",
+)
+GUST_METRICS = ("perched_rmse_m", "hover_rmse_m", "compute_ms_per_step")
+TIMING_METRICS = ("compute_ms_per_step",)  # wall clock: the only values that differ between equal runs
+
+
+def summary(values: list[float | None]) -> dict[str, Any]:
+    """Mean, standard deviation and count of the defined (not None) values; mean None if there are none."""
+    defined = np.array([v for v in values if v is not None], dtype=float)
+    if defined.size == 0:
+        return {"mean": None, "std": None, "n": 0}
+    return {"mean": float(defined.mean()), "std": float(defined.std()), "n": int(defined.size)}
+
+
+def _success(episode: dict[str, Any]) -> bool:
+    result = episode.get("result")
+    if result is None:
+        return False
+    return bool(result["held"]) if episode["task"]["kind"] == "gust" else bool(result["success"])
+
+
+def cell_record(
+    policy: str, incline: float, condition: str, episodes: list[dict], hover: list[dict] | None = None
+) -> dict[str, Any]:
+    """The record of one cell from its episodes (``{"task", "result", "error"}`` dicts, by index).
+
+    Gust cells count as a success an episode that perched and held through
+    the whole gust; ``hover`` are the hovering references at the same
+    incline, whose RMSE sits beside the perched one.
+    """
+    episodes = sorted(episodes, key=lambda e: e["task"]["index"])
+    results = [e["result"] for e in episodes if e.get("result") is not None]
+    n, successes = len(episodes), sum(_success(e) for e in episodes)
+    low, high = wilson_interval(successes, n)
+    record: dict[str, Any] = {
+        "policy": policy,
+        "incline_deg": float(incline),
+        "condition": condition,
+        "episodes": n,
+        "seeds": [e["task"]["seed"] for e in episodes],
+        "successes": successes,
+        "success_rate": successes / n if n else 0.0,
+        "success_ci95": [low, high],
+        "errors": sorted({e["error"] for e in episodes if e.get("error")}),
+    }
+    if condition == "gust":
+        record["perched_rate"] = sum(bool(r["perched"]) for r in results) / n if n else 0.0
+        hover_results = [h["result"] for h in hover or [] if h.get("result") is not None]
+        metrics = {
+            "perched_rmse_m": summary([r["rmse_m"] for r in results]),
+            "hover_rmse_m": summary([r["rmse_m"] for r in hover_results]),
+            "compute_ms_per_step": summary([r["compute_ms_per_step"] for r in results]),
+        }
+    else:
+        record["crash_rate"] = sum(bool(r["crashed"]) for r in results) / n if n else 0.0
+        metrics = {name: summary([r[name] for r in results]) for name in NOMINAL_METRICS}
+    record["metrics"] = metrics
+    return record
+
+
+def group_episodes(episodes: list[dict]) -> dict[tuple[str, float, str], list[dict]]:
+    """Episodes keyed by (policy, incline, kind)."""
+    cells: dict[tuple[str, float, str], list[dict]] = defaultdict(list)
+    for episode in episodes:
+        task = episode["task"]
+        cells[(task["policy"], float(task["incline_deg"]), task["kind"])].append(episode)
+    return cells
+
+
+def success_scores(episodes: list[dict], policy: str, inclines: list[float]) -> np.ndarray:
+    """Success (0/1) per nominal episode: rows episode indices, columns ``inclines``."""
+    cells = group_episodes(episodes)
+    columns = []
+    for incline in inclines:
+        cell = sorted(cells.get((policy, float(incline), "nominal"), []), key=lambda e: e["task"]["index"])
+        columns.append([float(_success(e)) for e in cell])
+    return np.array(columns, dtype=float).T
+
+
+def across_inclines(episodes: list[dict], policies: list[str], inclines: list[float], seed: int) -> dict:
+    """IQM and mean success with stratified-bootstrap 95 % CIs per policy; P(improvement) per pair."""
+    scores = {p: success_scores(episodes, p, inclines) for p in policies}
+    scores = {p: s for p, s in scores.items() if s.size}
+    per_policy = {}
+    for k, (policy, s) in enumerate(scores.items()):
+        per_policy[policy] = {
+            "iqm": iqm(s),
+            "iqm_ci95": list(stratified_bootstrap_ci(iqm, s, seed=seed + k)),
+            "mean": float(s.mean()),
+            "mean_ci95": list(stratified_bootstrap_ci(lambda x: float(np.mean(x)), s, seed=seed + k)),
+            "runs": int(s.shape[0]),
+            "tasks": int(s.shape[1]),
+        }
+    pairs = []
+    names = list(scores)
+    for i, x in enumerate(names):
+        for y in names[i + 1 :]:
+            ci = stratified_bootstrap_ci(probability_of_improvement, scores[x], scores[y], seed=seed)
+            pairs.append(
+                {
+                    "x": x,
+                    "y": y,
+                    "probability": probability_of_improvement(scores[x], scores[y]),
+                    "ci95": list(ci),
+                }
+            )
+    return {"score": "success (0/1) per nominal episode", "policies": per_policy, "improvement": pairs}
+
+
+def generalisation_matrix(records: list[dict], trained_at: dict[str, float | None]) -> list[dict]:
+    """Nominal success per evaluated incline for every policy trained at one incline."""
+    rows = []
+    for policy, incline in trained_at.items():
+        if incline is None:
+            continue
+        cells = [
+            {"incline_deg": r["incline_deg"], "success_rate": r["success_rate"]}
+            for r in records
+            if r["policy"] == policy and r["condition"] == "nominal"
+        ]
+        rows.append({"policy": policy, "trained_at_deg": incline, "success_by_incline": cells})
+    return rows

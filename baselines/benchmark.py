@@ -1,0 +1,362 @@
+"""``perch-gym benchmark``: every policy at every incline and condition, cached per episode.
+
+The runner resolves the policies (``scripted``, shipped names, paths to SB3
+zips), turns the request into :class:`~perch_gym.baselines.episodes.EpisodeTask`
+objects each seeded from (seed, policy, incline, condition, episode index),
+runs the ones not cached under ``--out/episodes`` on the chosen backend, and
+hands everything to :mod:`perch_gym.baselines.benchmark_report`. A policy that
+cannot be loaded gives an error naming its file in the results and on stderr;
+the others are still run and written, and the command exits with status 2.
+A scripted policy that is not installed is reported as not available.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from perch_gym.baselines import gust
+from perch_gym.baselines.backends import BACKENDS, run_tasks
+from perch_gym.baselines.episodes import (
+    HOVER_REFERENCE,
+    SCRIPTED,
+    SCRIPTED_SOURCE,
+    EpisodeTask,
+    import_factory,
+    is_factory_source,
+)
+from perch_gym.results import write_json_atomic
+
+DEFAULT_INCLINES = (0.0, 45.0, 90.0, 135.0, 180.0)
+DEFAULT_EPISODES = 20
+QUICK_EPISODES = 3
+QUICK_GUST_SECONDS = 10.0  # a shorter window than the paper's 25 s keeps --quick under 3 minutes
+VIDEO_INCLINE_DEG = 90.0
+EXIT_POLICY_ERROR = 2
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What one benchmark run evaluates (the CLI's options)."""
+
+    policies: tuple[str, ...] | None = None  # None: scripted + every shipped policy
+    inclines: tuple[float, ...] = DEFAULT_INCLINES
+    episodes: int = DEFAULT_EPISODES
+    seed: int = 0
+    randomize: bool = True
+    wind: bool = False
+    gust_seconds: float = gust.GUST_SECONDS
+    episode_seconds: float | None = None  # None: the env's default
+    out: str = "out/benchmark"
+    workers: int = 1
+    backend: str = "local"
+    resume: bool = False
+    video: bool = True
+
+    def check(self) -> BenchmarkConfig:
+        """Return self, or raise ValueError naming the option and its allowed range."""
+        for angle in self.inclines:
+            if not 0.0 <= angle <= 180.0:
+                raise ValueError(f"--inclines must each be in [0, 180] deg, got {angle}")
+        if not self.inclines:
+            raise ValueError("--inclines must name at least one incline in [0, 180] deg")
+        if not 1 <= self.episodes <= 100_000:
+            raise ValueError(f"--episodes must be in [1, 100000], got {self.episodes}")
+        if not 0 <= self.seed < 2**31:
+            raise ValueError(f"--seed must be in [0, 2**31), got {self.seed}")
+        if not 0.1 <= self.gust_seconds <= 600.0:
+            raise ValueError(f"--gust-seconds must be in [0.1, 600] s, got {self.gust_seconds}")
+        if self.episode_seconds is not None and not 0.1 <= self.episode_seconds <= 600.0:
+            raise ValueError(f"--episode-seconds must be in [0.1, 600] s, got {self.episode_seconds}")
+        if not 1 <= self.workers <= 1024:
+            raise ValueError(f"--workers must be in [1, 1024], got {self.workers}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
+        return self
+
+
+@dataclass
+class PolicyEntry:
+    """A policy the benchmark was asked for, resolved (or the reason it could not be)."""
+
+    name: str
+    source: str = ""
+    action_type: str = "rates"
+    trained_on: str | None = None  # the env id of its card
+    trained_at_deg: float | None = None
+    digest: str = ""  # of the policy file: a changed file invalidates its cached episodes
+    error: str | None = None  # a file that is missing or not a loadable policy
+    unavailable: str | None = None  # the scripted policy, not installed
+
+
+def shipped_policy_names() -> list[str]:
+    """Stems of the policies shipped under ``perch_gym/train/policies``."""
+    from perch_gym.policies import POLICY_DIR
+
+    return sorted(p.stem for p in POLICY_DIR.glob("*.zip"))
+
+
+def _resolve_factory(name: str, source: str) -> PolicyEntry:
+    """A ``module:factory`` policy; its ``action_type`` attribute if it has one, else ``rates``."""
+    entry = PolicyEntry(name, source=source)
+    try:
+        factory = import_factory(source)
+    except Exception as error:  # ImportError while the scripted policy is missing; anything on import
+        entry.unavailable = f"{type(error).__name__}: {error}"
+        return entry
+    entry.action_type = getattr(factory, "action_type", "rates")
+    return entry
+
+
+def _resolve_file(name: str) -> PolicyEntry:
+    import gymnasium as gym
+
+    from perch_gym.policies import load_policy, policy_files
+
+    entry = PolicyEntry(name)
+    try:
+        path = policy_files(name)
+        policy = load_policy(path)
+    except (FileNotFoundError, ValueError) as error:
+        entry.error = str(error)
+        return entry
+    card = policy.card or {}
+    entry.source = str(path)
+    entry.name = path.stem if name.endswith(".zip") or os.sep in name else name
+    entry.digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    env_kwargs = card.get("env_kwargs", {})
+    entry.action_type = env_kwargs.get("action_type", "rates")
+    entry.trained_on = card.get("env_id")
+    incline = env_kwargs.get("incline_deg")
+    if incline is None and entry.trained_on:
+        incline = gym.spec(entry.trained_on).kwargs.get("incline_deg")
+    entry.trained_at_deg = float(incline) if isinstance(incline, (int, float)) else None
+    return entry
+
+
+def resolve_policies(names: tuple[str, ...] | None) -> list[PolicyEntry]:
+    """Resolve each requested policy (default: ``scripted`` and every shipped one)."""
+    names = names if names is not None else (SCRIPTED, *shipped_policy_names())
+    entries = []
+    for name in names:
+        if name == SCRIPTED:
+            entries.append(_resolve_factory(SCRIPTED, SCRIPTED_SOURCE))
+        elif is_factory_source(name):
+            entry = _resolve_factory(name.rpartition(":")[2], name)
+            entry.error, entry.unavailable = entry.unavailable, None  # asked for by path: an error
+            entries.append(entry)
+        else:
+            entries.append(_resolve_file(name))
+    return entries
+
+
+def episode_seed(seed: int, policy: str, incline_deg: float, condition: str, index: int) -> int:
+    """The reset seed of one episode: a hash of everything that names it, so no two cells share seeds."""
+    text = f"{seed}|{policy}|{incline_deg:g}|{condition}|{index}"
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little") >> 1
+
+
+def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[EpisodeTask]:
+    """Every episode of the run: nominal and gust per policy, hovering references, one video per policy."""
+    runnable = [p for p in policies if not (p.error or p.unavailable)]
+    common = {"randomize": config.randomize, "episode_seconds": config.episode_seconds}
+    common["gust_seconds"] = config.gust_seconds
+    conditions = ("nominal", "gust") if config.wind else ("nominal",)
+    tasks = []
+    for policy in runnable:
+        for incline in config.inclines:
+            for kind in conditions:
+                for index in range(config.episodes):
+                    seed = episode_seed(config.seed, policy.name, incline, kind, index)
+                    task = EpisodeTask(
+                        policy.name, policy.source, policy.action_type, incline, kind, index, seed
+                    )
+                    tasks.append(replace(task, keep_path=index == 0, **common))
+    if config.wind:
+        for incline in config.inclines:
+            for index in range(config.episodes):
+                seed = episode_seed(config.seed, HOVER_REFERENCE, incline, "gust", index)
+                task = EpisodeTask(HOVER_REFERENCE, HOVER_REFERENCE, "rates", incline, "hover", index, seed)
+                tasks.append(replace(task, keep_path=index == 0, **common))
+    if config.video:
+        for policy in runnable:
+            seed = episode_seed(config.seed, policy.name, VIDEO_INCLINE_DEG, "nominal", 0)
+            video = str(Path(config.out) / "videos" / f"{_slug(policy.name)}_90deg.mp4")
+            task = EpisodeTask(
+                policy.name, policy.source, policy.action_type, VIDEO_INCLINE_DEG, "video", 0, seed
+            )
+            tasks.append(replace(task, video_path=video, **common))
+    return tasks
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+def cache_path(out: Path, task: EpisodeTask, digests: dict[str, str]) -> Path:
+    """Where one task's result is cached: readable name plus a digest of the task and its policy file."""
+    header = json.dumps({**task.as_dict(), "policy_digest": digests.get(task.policy, "")}, sort_keys=True)
+    digest = hashlib.sha256(header.encode()).hexdigest()[:12]
+    name = f"{_slug(task.policy)}_{task.incline_deg:g}deg_{task.kind}_{task.index:04d}_{digest}.json"
+    return out / "episodes" / name
+
+
+def _cached(path: Path, task: EpisodeTask) -> dict[str, Any] | None:
+    """A complete cached episode, or None (missing, unreadable or a video whose file is gone)."""
+    try:
+        episode = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if episode.get("task") != json.loads(json.dumps(task.as_dict())) or "result" not in episode:
+        return None
+    if task.kind == "video" and not Path(task.video_path).is_file():
+        return None
+    return episode
+
+
+@dataclass
+class RunOutcome:
+    """What :func:`run_benchmark` did."""
+
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    policies: list[PolicyEntry] = field(default_factory=list)
+    computed: int = 0
+    cached: int = 0
+    wall_clock_s: float = 0.0
+    paths: list[Path] = field(default_factory=list)
+    results: dict[str, Any] = field(default_factory=dict)  # results.json's content
+
+    @property
+    def policy_errors(self) -> list[str]:
+        """One line per policy that could not be loaded."""
+        return [f"{p.name}: {p.error}" for p in self.policies if p.error]
+
+
+def run_benchmark(config: BenchmarkConfig, progress: bool = True) -> RunOutcome:
+    """Run (or resume) the benchmark and write its outputs under ``config.out``."""
+    from tqdm import tqdm
+
+    from perch_gym.baselines.benchmark_report import write_report
+
+    config.check()
+    start = time.perf_counter()
+    out = Path(config.out)
+    outcome = RunOutcome(policies=resolve_policies(config.policies))
+    for entry in outcome.policies:
+        if entry.error:
+            print(f"benchmark: policy {entry.name}: {entry.error}", file=sys.stderr)
+    digests = {p.name: p.digest for p in outcome.policies}
+    todo = []
+    for task in build_tasks(config, outcome.policies):
+        path = cache_path(out, task, digests)
+        episode = _cached(path, task) if config.resume else None
+        if episode is None:
+            todo.append((task, path))
+        else:
+            outcome.episodes.append(episode)
+    outcome.cached = len(outcome.episodes)
+    paths = dict(todo)
+    bar = tqdm(total=len(todo), desc="benchmark", unit="episode", disable=not progress)
+
+    def store(task: EpisodeTask, result: dict[str, Any] | None, error: str | None) -> None:
+        episode = {"task": task.as_dict(), "result": result, "error": error}
+        if error is None:  # an episode that raised is run again on resume
+            write_json_atomic(paths[task], episode)
+        outcome.episodes.append(episode)
+        outcome.computed += 1
+        bar.update(1)
+
+    with bar:
+        run_tasks([task for task, _ in todo], store, config.backend, config.workers)
+    outcome.wall_clock_s = time.perf_counter() - start
+    outcome.paths = write_report(config, outcome)
+    return outcome
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``perch-gym benchmark``'s options."""
+    parser.add_argument(
+        "--policies",
+        nargs="+",
+        default=None,
+        help="scripted, shipped policy names, paths to SB3 .zip files or module:factory (a callable env -> "
+        "policy) (default: scripted + every shipped one)",
+    )
+    parser.add_argument(
+        "--inclines",
+        nargs="+",
+        type=float,
+        default=None,
+        help="board inclines, deg (default 0 45 90 135 180)",
+    )
+    parser.add_argument(
+        "--episodes", type=int, default=None, help=f"episodes per cell (default {DEFAULT_EPISODES})"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="base seed of every episode's seed")
+    parser.add_argument(
+        "--randomize", action=argparse.BooleanOptionalAction, default=True, help="domain randomisation"
+    )
+    parser.add_argument(
+        "--wind", action="store_true", help="add the gust condition (perched and hovering RMSE)"
+    )
+    parser.add_argument(
+        "--gust-seconds", type=float, default=None, help="gust window, s (default 25, quick 10)"
+    )
+    parser.add_argument(
+        "--episode-seconds", type=float, default=None, help="episode time limit, s (default: env's)"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{QUICK_EPISODES} episodes per cell, all five inclines, the gust with a "
+        f"{QUICK_GUST_SECONDS:g} s window",
+    )
+    parser.add_argument("--out", default="out/benchmark", help="folder for results and the episode cache")
+    parser.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
+    )
+    parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
+    parser.add_argument("--resume", action="store_true", help="reuse the episodes cached under --out")
+    parser.add_argument(
+        "--no-video", dest="video", action="store_false", help="skip the MP4 per policy at 90 deg"
+    )
+
+
+def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
+    """The run's :class:`BenchmarkConfig` from parsed options (``--quick`` fills what was not given)."""
+    episodes = args.episodes or (QUICK_EPISODES if args.quick else DEFAULT_EPISODES)
+    gust_seconds = args.gust_seconds or (QUICK_GUST_SECONDS if args.quick else gust.GUST_SECONDS)
+    return BenchmarkConfig(
+        policies=tuple(args.policies) if args.policies else None,
+        inclines=tuple(args.inclines) if args.inclines else DEFAULT_INCLINES,
+        episodes=episodes,
+        seed=args.seed,
+        randomize=args.randomize,
+        wind=args.wind or args.quick,
+        gust_seconds=gust_seconds,
+        episode_seconds=args.episode_seconds,
+        out=args.out,
+        workers=args.workers,
+        backend=args.backend,
+        resume=args.resume,
+        video=args.video,
+    ).check()
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the benchmark from parsed options; print the tables; 2 if a policy could not be loaded."""
+    from perch_gym.baselines.benchmark_report import console_summary
+
+    outcome = run_benchmark(config_from_args(args), progress=sys.stderr.isatty())
+    print(console_summary(outcome))
+    for path in outcome.paths:
+        print(f"wrote {path}")
+    return EXIT_POLICY_ERROR if outcome.policy_errors else 0

@@ -1,0 +1,133 @@
+"""The benchmark's PNG figures: success and power per incline, trajectories, the gust position error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perch_gym.baselines.aggregate import group_episodes
+from perch_gym.baselines.episodes import HOVER_REFERENCE
+from perch_gym.results import save_figure_atomic
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    save_figure_atomic(fig, path)
+    plt.close(fig)
+    return path
+
+
+def success_power_figure(results: dict[str, Any], out: Path) -> Path:
+    """Grouped bars per incline, policies side by side: nominal success (Wilson 95% CI), perched power."""
+    plt = _pyplot()
+    records = [r for r in results["records"] if r["condition"] == "nominal"]
+    policies = list(dict.fromkeys(r["policy"] for r in records))
+    inclines = results["config"]["inclines"]
+    x = np.arange(len(inclines))
+    width = 0.8 / max(1, len(policies))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for k, policy in enumerate(policies):
+        rows = {r["incline_deg"]: r for r in records if r["policy"] == policy}
+        cells = [rows[float(a)] for a in inclines]
+        rate = np.array([c["success_rate"] for c in cells])
+        ci = np.array([c["success_ci95"] for c in cells])
+        offset = x + (k - (len(policies) - 1) / 2) * width
+        top.bar(offset, rate, width, yerr=[rate - ci[:, 0], ci[:, 1] - rate], capsize=3, label=policy)
+        power = [c["metrics"]["perched_power_w"]["mean"] for c in cells]
+        bottom.bar(offset, [np.nan if p is None else p for p in power], width, label=policy)
+    hover = [r["metrics"]["hover_power_w"]["mean"] for r in records if r["metrics"]["hover_power_w"]["mean"]]
+    if hover:
+        bottom.axhline(float(np.mean(hover)), color="k", linestyle="--", linewidth=1, label="free-air hover")
+    top.set_ylabel("success rate")
+    top.set_ylim(0, 1.05)
+    top.legend(fontsize=8)
+    bottom.set_ylabel("mean perched power (W)")
+    bottom.set_xticks(x, [f"{a:g}" for a in inclines])
+    bottom.set_xlabel("incline (deg)")
+    bottom.legend(fontsize=8)
+    return _save(fig, out / "success_power.png")
+
+
+def trajectories_figure(results: dict[str, Any], episodes: list[dict], out: Path) -> Path:
+    """Plane-frame y/z path of each policy's first nominal episode at each incline (board at z = 0)."""
+    plt = _pyplot()
+    cells = group_episodes(episodes)
+    policies = [p["name"] for p in results["policies"]]
+    inclines = results["config"]["inclines"]
+    fig, axes = plt.subplots(
+        max(1, len(policies)),
+        len(inclines),
+        figsize=(2.4 * len(inclines), 2.4 * max(1, len(policies))),
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+    )
+    for i, policy in enumerate(policies):
+        for j, incline in enumerate(inclines):
+            ax = axes[i, j]
+            ax.axhline(0.0, color="0.4", linewidth=3)  # the board
+            for e in cells.get((policy, float(incline), "nominal"), []):
+                path = (e.get("result") or {}).get("path")
+                if path:
+                    colour = "tab:green" if e["result"]["success"] else "tab:red"
+                    ax.plot(path["y_m"], path["z_m"], color=colour, linewidth=1)
+                    ax.plot(path["y_m"][0], path["z_m"][0], "o", color=colour, markersize=3)
+            if i == 0:
+                ax.set_title(f"{incline:g} deg", fontsize=9)
+            if j == 0:
+                ax.set_ylabel(f"{policy}\nz (m)", fontsize=8)
+            if i == len(policies) - 1:
+                ax.set_xlabel("y (m)", fontsize=8)
+    fig.suptitle("plane-frame paths (green: success, red: failure)", fontsize=10)
+    return _save(fig, out / "trajectories.png")
+
+
+def gust_figure(results: dict[str, Any], episodes: list[dict], out: Path) -> Path:
+    """Distance from the window's mean position under the gust: each policy perched, the hover reference."""
+    plt = _pyplot()
+    cells = group_episodes(episodes)
+    inclines = results["config"]["inclines"]
+    fig, axes = plt.subplots(1, len(inclines), figsize=(2.8 * len(inclines), 2.8), squeeze=False, sharey=True)
+    series = [(p["name"], "gust") for p in results["policies"]] + [(HOVER_REFERENCE, "hover")]
+    for j, incline in enumerate(inclines):
+        ax = axes[0, j]
+        for name, kind in series:
+            for e in cells.get((name, float(incline), kind), []):
+                result = e.get("result") or {}
+                error = result.get("error_m")
+                if error:
+                    ax.plot(
+                        result["error_dt_s"] * np.arange(len(error)),
+                        1000.0 * np.asarray(error),
+                        label=name,
+                        linewidth=1,
+                    )
+        ax.set_title(f"{incline:g} deg", fontsize=9)
+        ax.set_xlabel("time in gust (s)", fontsize=8)
+        if j == 0:
+            ax.set_ylabel("position error (mm)")
+            ax.legend(fontsize=7)
+    return _save(fig, out / "gust.png")
+
+
+def write_figures(results: dict[str, Any], episodes: list[dict], out: Path) -> list[Path]:
+    """Every figure this run has data for."""
+    if not results["policies"]:
+        return []
+    paths = [success_power_figure(results, out), trajectories_figure(results, episodes, out)]
+    if results["config"]["wind"]:
+        paths.append(gust_figure(results, episodes, out))
+    return paths

@@ -1,0 +1,291 @@
+"""The benchmark's outputs: results.json (schema ``benchmark_schema.json``), results.md, results.csv, figures.
+
+Every file is written through :mod:`perch_gym.results` (temporary file and
+rename), so a run interrupted or repeated into the same folder never leaves a
+half-written one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import os
+import platform
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from perch_gym.baselines.aggregate import (
+    GUST_METRICS,
+    NOMINAL_METRICS,
+    across_inclines,
+    cell_record,
+    generalisation_matrix,
+    group_episodes,
+)
+from perch_gym.baselines.episodes import HOVER_REFERENCE
+from perch_gym.results import markdown_table, write_json_atomic, write_text_atomic
+
+SCHEMA_PATH = Path(__file__).with_name("benchmark_schema.json")
+SCHEMA_VERSION = 1
+CSV_METRICS = tuple(dict.fromkeys(NOMINAL_METRICS + GUST_METRICS))  # every metric once
+
+
+def git_revision() -> str | None:
+    """The checkout's commit (with ``+dirty`` if it has changes), or None outside a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain"], capture_output=True, text=True, timeout=5
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if rev.returncode != 0:
+        return None
+    return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def machine() -> dict[str, Any]:
+    """Where the run ran."""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "cores": os.cpu_count(),
+        "python": sys.version.split()[0],
+    }
+
+
+def build_records(config: Any, outcome: Any) -> list[dict[str, Any]]:
+    """One record per policy x incline x condition, in the order asked for."""
+    cells = group_episodes(outcome.episodes)
+    conditions = ("nominal", "gust") if config.wind else ("nominal",)
+    records = []
+    for policy in [p for p in outcome.policies if not (p.error or p.unavailable)]:
+        for incline in config.inclines:
+            for condition in conditions:
+                hover = cells.get((HOVER_REFERENCE, float(incline), "hover"), [])
+                episodes = cells.get((policy.name, float(incline), condition), [])
+                records.append(cell_record(policy.name, incline, condition, episodes, hover))
+    return records
+
+
+def build_results(config: Any, outcome: Any) -> dict[str, Any]:
+    """The whole of results.json."""
+    records = build_records(config, outcome)
+    runnable = [p.name for p in outcome.policies if not (p.error or p.unavailable)]
+    nominal = [e for e in outcome.episodes if e["task"]["kind"] == "nominal"]
+    videos = sorted(
+        e["result"]["video"] for e in outcome.episodes if e["task"]["kind"] == "video" and e["result"]
+    )
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "package_version": metadata.version("perch_gym"),
+        "git_revision": git_revision(),
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "machine": machine(),
+        "config": {
+            k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(config).items()
+        },
+        "seed": config.seed,
+        "wall_clock_s": round(outcome.wall_clock_s, 2),
+        "episodes_computed": outcome.computed,
+        "episodes_cached": outcome.cached,
+        "policies": [
+            {
+                k: getattr(p, k)
+                for k in ("name", "source", "action_type", "trained_on", "trained_at_deg", "digest")
+            }
+            for p in outcome.policies
+            if not (p.error or p.unavailable)
+        ],
+        "unavailable": [
+            {"policy": p.name, "reason": p.unavailable} for p in outcome.policies if p.unavailable
+        ],
+        "errors": [{"policy": p.name, "error": p.error} for p in outcome.policies if p.error],
+        "records": records,
+        "aggregates": across_inclines(nominal, runnable, [float(a) for a in config.inclines], config.seed),
+        "generalisation": generalisation_matrix(
+            records, {p.name: p.trained_at_deg for p in outcome.policies}
+        ),
+        "videos": videos,
+    }
+
+
+def _mean(record: dict[str, Any], name: str) -> float | None:
+    return record["metrics"].get(name, {}).get("mean")
+
+
+def _fmt(value: float | None, scale: float = 1.0, digits: int = 3) -> str:
+    return "-" if value is None else f"{value * scale:.{digits}g}"
+
+
+def _rate(record: dict[str, Any]) -> str:
+    low, high = record["success_ci95"]
+    return f"{record['successes']}/{record['episodes']} ({100 * low:.0f}-{100 * high:.0f}%)"
+
+
+def _notes(results: dict[str, Any]) -> list[str]:
+    lines = [f"{u['policy']}: not available ({u['reason']})" for u in results["unavailable"]]
+    lines += [f"{e['policy']}: ERROR {e['error']}" for e in results["errors"]]
+    return lines
+
+
+def nominal_table(records: list[dict[str, Any]]) -> str:
+    """The per-incline table of the nominal condition."""
+    headers = ["policy", "incline (deg)", "success (95% CI)", "crash", "t perch (s)", "tilt (s)"]
+    headers += ["impact (m/s)", "perched P (W)", "saving", "E to perch+2 s (J)", "predict (ms)"]
+    rows = []
+    for r in (r for r in records if r["condition"] == "nominal"):
+        saving = _mean(r, "power_saving")
+        rows.append(
+            [
+                r["policy"],
+                f"{r['incline_deg']:g}",
+                _rate(r),
+                f"{100 * r['crash_rate']:.0f}%",
+                _fmt(_mean(r, "time_to_perch_s")),
+                _fmt(_mean(r, "tilt_time_s")),
+                _fmt(_mean(r, "impact_speed_m_s")),
+                _fmt(_mean(r, "perched_power_w"), digits=4),
+                "-" if saving is None else f"{100 * saving:.1f}%",
+                _fmt(_mean(r, "energy_to_perch_plus_2s_j"), digits=4),
+                _fmt(_mean(r, "compute_ms_per_step")),
+            ]
+        )
+    return markdown_table(headers, rows)
+
+
+def gust_table(records: list[dict[str, Any]]) -> str:
+    """Perched and hovering position RMSE under the gust."""
+    headers = ["policy", "incline (deg)", "perched+held (95% CI)", "perched RMSE (mm)", "hover RMSE (mm)"]
+    rows = [
+        [
+            r["policy"],
+            f"{r['incline_deg']:g}",
+            _rate(r),
+            _fmt(_mean(r, "perched_rmse_m"), 1000.0),
+            _fmt(_mean(r, "hover_rmse_m"), 1000.0),
+        ]
+        for r in records
+        if r["condition"] == "gust"
+    ]
+    return markdown_table(headers, rows)
+
+
+def aggregate_tables(results: dict[str, Any]) -> str:
+    """Rliable aggregates and probabilities of improvement, and the generalisation matrix."""
+    agg = results["aggregates"]
+    rows = [
+        [
+            name,
+            f"{a['iqm']:.3f} [{a['iqm_ci95'][0]:.3f}, {a['iqm_ci95'][1]:.3f}]",
+            f"{a['mean']:.3f} [{a['mean_ci95'][0]:.3f}, {a['mean_ci95'][1]:.3f}]",
+            f"{a['runs']} x {a['tasks']}",
+        ]
+        for name, a in agg["policies"].items()
+    ]
+    text = markdown_table(
+        ["policy", "IQM success [95% CI]", "mean success [95% CI]", "runs x inclines"], rows
+    )
+    if agg["improvement"]:
+        pairs = [
+            [p["x"], p["y"], f"{p['probability']:.3f} [{p['ci95'][0]:.3f}, {p['ci95'][1]:.3f}]"]
+            for p in agg["improvement"]
+        ]
+        text += "\n" + markdown_table(["X", "Y", "P(X > Y) [95% CI]"], pairs)
+    if results["generalisation"]:
+        inclines = results["config"]["inclines"]
+        rows = []
+        for g in results["generalisation"]:
+            rates = {c["incline_deg"]: c["success_rate"] for c in g["success_by_incline"]}
+            label = f"{g['policy']} (trained at {g['trained_at_deg']:g} deg)"
+            rows.append([label] + [_fmt(rates.get(float(a))) for a in inclines])
+        text += "\nGeneralisation (nominal success, evaluated at):\n\n"
+        text += markdown_table(["trained on \\ evaluated at"] + [f"{a:g} deg" for a in inclines], rows)
+    return text
+
+
+def markdown_report(results: dict[str, Any]) -> str:
+    """results.md: provenance, notes, then every table."""
+    cfg = results["config"]
+    lines = [
+        "# perch-gym benchmark",
+        "",
+        f"perch_gym {results['package_version']}, git {results['git_revision']}, seed {cfg['seed']}, "
+        f"{cfg['episodes']} episodes per cell, randomize={cfg['randomize']}, "
+        f"{results['wall_clock_s']:.0f} s wall clock on {results['machine']['cores']} cores "
+        f"({results['episodes_computed']} episodes run, {results['episodes_cached']} from the cache).",
+        "",
+    ]
+    lines += [f"- {note}" for note in _notes(results)]
+    text = "\n".join(lines) + "\n\n## Nominal\n\n" + nominal_table(results["records"])
+    if cfg["wind"]:
+        text += f"\n## Gust ({cfg['gust_seconds']:g} s of 5 m/s along the plane's x axis)\n\n"
+        text += gust_table(results["records"])
+    text += "\n## Across inclines (rliable definitions, stratified bootstrap)\n\n" + aggregate_tables(results)
+    return text
+
+
+def csv_report(records: list[dict[str, Any]]) -> str:
+    """results.csv: one row per record, each metric's mean and count."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    header = [
+        "policy",
+        "incline_deg",
+        "condition",
+        "episodes",
+        "successes",
+        "success_rate",
+        "ci95_low",
+        "ci95_high",
+    ]
+    writer.writerow(header + [f"{m}_{s}" for m in CSV_METRICS for s in ("mean", "n")])
+    for r in records:
+        row = [
+            r["policy"],
+            r["incline_deg"],
+            r["condition"],
+            r["episodes"],
+            r["successes"],
+            r["success_rate"],
+        ]
+        row += list(r["success_ci95"])
+        for m in CSV_METRICS:
+            summary = r["metrics"].get(m, {"mean": None, "n": 0})
+            row += ["" if summary["mean"] is None else summary["mean"], summary["n"]]
+        writer.writerow(row)
+    return buffer.getvalue()
+
+
+def console_summary(outcome: Any) -> str:
+    """What the command prints: notes and the nominal table."""
+    results = outcome.results
+    notes = "\n".join(_notes(results))
+    return (
+        (notes + "\n" if notes else "")
+        + nominal_table(results["records"])
+        + (gust_table(results["records"]) if results["config"]["wind"] else "")
+    )
+
+
+def write_report(config: Any, outcome: Any) -> list[Path]:
+    """Write every output under ``config.out``; return their paths."""
+    from perch_gym.baselines.benchmark_figures import write_figures
+
+    out = Path(config.out)
+    results = build_results(config, outcome)
+    outcome.results = results
+    paths = [
+        write_json_atomic(out / "results.json", results),
+        write_text_atomic(out / "results.md", markdown_report(results)),
+        write_text_atomic(out / "results.csv", csv_report(results["records"])),
+    ]
+    return paths + write_figures(results, outcome.episodes, out) + [Path(v) for v in results["videos"]]

@@ -1,0 +1,196 @@
+"""One benchmark episode, self-contained: what to run (:class:`EpisodeTask`) and running it.
+
+A task names its policy by source (the path of an SB3 zip, or
+``module:factory``, a callable that builds a policy from the env, as
+``perch_gym.baselines.scripted:ScriptedPerchPolicy`` does), so that any
+worker process — local or on a Ray cluster — can rebuild the policy and the
+env from the task alone. :func:`run_task` returns plain
+JSON-able results; the same task always gives the same results except for
+the wall-clock fields (``compute_ms_per_step``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from perch_gym.baselines import gust
+from perch_gym.baselines.metrics import Trace, decimated_path, episode_metrics
+
+SCRIPTED = "scripted"
+SCRIPTED_SOURCE = "perch_gym.baselines.scripted:ScriptedPerchPolicy"
+CONDITIONS = ("nominal", "gust")
+HOVER_REFERENCE = "hover"  # the pseudo-policy of the hovering gust reference
+VIDEO_SIZE = (320, 240)  # px: small, the MP4s ship with every run
+VIDEO_FPS = 25
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to run.
+
+    Attributes:
+        policy: display name (``scripted``, a shipped name, a zip's stem, or ``hover``).
+        source: the path of an SB3 zip, ``module:factory`` (env -> policy) or ``hover``.
+        action_type: the env's action type for this policy.
+        incline_deg: board incline, deg.
+        kind: ``nominal`` (one full episode), ``gust`` (the perched gust test),
+            ``hover`` (the hovering gust reference) or ``video`` (a nominal episode to an MP4).
+        index: episode index within its (policy, incline, condition) cell.
+        seed: the reset seed.
+        randomize: domain randomisation.
+        episode_seconds: the env's ``max_episode_seconds`` for nominal episodes (and the
+            perch deadline of the gust test); None: the env's default.
+        gust_seconds: the gust window, s.
+        keep_path: store the decimated y/z path (the trajectory figure's episodes).
+        video_path: where a ``video`` task writes its MP4.
+
+    """
+
+    policy: str
+    source: str
+    action_type: str
+    incline_deg: float
+    kind: str
+    index: int
+    seed: int
+    randomize: bool = True
+    episode_seconds: float | None = None
+    gust_seconds: float = gust.GUST_SECONDS
+    keep_path: bool = False
+    video_path: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The task as a plain dict (the cache file's header)."""
+        return dataclasses.asdict(self)
+
+
+_POLICIES: dict[str, Any] = {}  # per process: an SB3 policy is loaded once and is stateless
+
+
+def is_factory_source(source: str) -> bool:
+    """``module:factory`` rather than a file path."""
+    return ":" in source and not source.endswith(".zip") and not Path(source).exists()
+
+
+def import_factory(source: str):
+    """The callable named by ``module:factory`` (ImportError/AttributeError if it is not there)."""
+    module, _, name = source.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def policy_factory(source: str):
+    """A function env -> policy for a task's ``source`` (factories build one policy per env)."""
+    if is_factory_source(source):
+        return import_factory(source)
+    if source not in _POLICIES:
+        from perch_gym.policies import load_policy
+
+        _POLICIES[source] = load_policy(source)
+    loaded = _POLICIES[source]
+    return lambda env: loaded
+
+
+def _one_thread() -> None:
+    # Parallel workers each own a core: torch's own thread pool would oversubscribe it.
+    import torch
+
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+def _perch_deadline(task: EpisodeTask) -> float:
+    return task.episode_seconds if task.episode_seconds is not None else gust.PERCH_DEADLINE_S
+
+
+def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool = False) -> gym.Env:
+    """The benchmark's env for ``task``: ``perch_gym/Perch-v0`` at its incline and action type."""
+    kwargs: dict[str, Any] = {
+        "incline_deg": task.incline_deg,
+        "randomize": task.randomize,
+        "action_type": task.action_type,
+    }
+    if max_episode_seconds is not None:
+        kwargs["max_episode_seconds"] = max_episode_seconds
+    if render:
+        kwargs.update(render_mode="rgb_array", width=VIDEO_SIZE[0], height=VIDEO_SIZE[1])
+    return gym.make("perch_gym/Perch-v0", **kwargs)
+
+
+def run_nominal(env: gym.Env, policy: Any, seed: int, frames: list | None = None) -> Trace:
+    """One full episode from ``reset(seed)``; every ``frame_every``-th frame into ``frames`` if given."""
+    trace = Trace()
+    obs, info = env.reset(seed=seed)
+    trace.record(obs, info)
+    frame_every = max(1, round(1.0 / (VIDEO_FPS * env.unwrapped.dt)))
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action, wall = gust.act(policy, obs, not trace.compute_s)
+        trace.compute_s.append(wall)
+        obs, _, terminated, truncated, info = env.step(action)
+        trace.record(obs, info)
+        if frames is not None and len(trace.compute_s) % frame_every == 1:
+            frames.append(env.render())
+    return trace
+
+
+def _nominal_result(task: EpisodeTask) -> dict[str, Any]:
+    env = make_env(task, task.episode_seconds)
+    trace = run_nominal(env, policy_factory(task.source)(env), task.seed)
+    result = episode_metrics(trace, env.unwrapped.config.perch_tilt_deg)
+    if task.keep_path:
+        result["path"] = decimated_path(trace)
+    env.close()
+    return result
+
+
+def _gust_result(task: EpisodeTask) -> dict[str, Any]:
+    deadline = _perch_deadline(task)
+    if task.kind == "gust":
+        env = make_env(task, gust.gust_episode_seconds(task.gust_seconds, deadline))
+        result = gust.perched_gust_test(
+            env, policy_factory(task.source), task.seed, seconds=task.gust_seconds, perch_deadline_s=deadline
+        )
+    else:
+        env = make_env(task, task.gust_seconds + 0.5)
+        result = gust.hover_gust_test(env, task.seed, seconds=task.gust_seconds)
+    env.close()
+    compute = result.pop("compute_s")
+    result["compute_ms_per_step"] = float(1000.0 * np.mean(compute)) if compute else None
+    if not task.keep_path:
+        result.pop("error_m")
+    return result
+
+
+def _video_result(task: EpisodeTask) -> dict[str, Any]:
+    import imageio.v2 as imageio
+
+    env = make_env(task, task.episode_seconds, render=True)
+    frames: list[np.ndarray] = []
+    trace = run_nominal(env, policy_factory(task.source)(env), task.seed, frames)
+    env.close()
+    path = Path(task.video_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")  # imageio picks the format by suffix
+    imageio.mimwrite(str(tmp), frames, fps=VIDEO_FPS, macro_block_size=8)
+    os.replace(tmp, path)
+    return {"video": str(path), "success": bool(trace.final_info["is_success"]), "frames": len(frames)}
+
+
+def run_task(task: EpisodeTask) -> dict[str, Any]:
+    """Run one task in this process and return its JSON-able result."""
+    _one_thread()
+    if task.kind == "nominal":
+        return _nominal_result(task)
+    if task.kind in ("gust", HOVER_REFERENCE):
+        return _gust_result(task)
+    if task.kind == "video":
+        return _video_result(task)
+    raise ValueError(f"kind must be one of nominal, gust, hover, video; got {task.kind!r}")

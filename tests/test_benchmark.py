@@ -1,0 +1,279 @@
+"""The benchmark: metrics on hand-made traces, the schema, determinism, resume, bad policy files."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from perch_gym.baselines import aggregate, benchmark, metrics
+from perch_gym.baselines.benchmark import BenchmarkConfig, run_benchmark
+from perch_gym.baselines.benchmark_report import SCHEMA_PATH
+from perch_gym.baselines.episodes import EpisodeTask, run_task
+from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
+from perch_gym.hover import HoverController
+
+HOLD_START = "tests.test_benchmark:HoldStart"  # module:factory, importable in worker processes
+PPO = "ppo_PerchCeiling-v0"
+
+
+class HoldStart:
+    """Hand-made policy: hover at the first observation's position (rebuilt at each episode start)."""
+
+    def __init__(self, env):
+        self.env, self.controller = env, None
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if self.controller is None or (episode_start is not None and np.any(episode_start)):
+            sim = self.env.unwrapped.sim
+            start = np.asarray(obs[OBS_SLICES["position"]], dtype=float)
+            self.controller = HoverController(sim.mass_kg, sim.params.rotor.max_thrust_n, start)
+        return self.controller.predict(obs, state)
+
+
+# ------------------------------------------------------------------ hand-made traces
+# 12 rows, 0.5 s apart. Tilt (body +z from plane +z, deg): starts at 60, first more than
+# 5 deg from its start at row 2 (70 deg, t = 1.0), first within perch_tilt 10 deg at row 4
+# (8 deg, t = 2.0): tilt time 1.0 s. Perched rows 4 and 6..11: the final stretch starts at
+# row 6 (t = 3.0). First pad contact at row 3 with 0.7 m/s. Perched power (420 + 6 x 350) / 7
+# = 360 W against 500 W hover: saving 0.28. Energy 100 J/s: at t = 3.0 + 2.0, 500 J.
+TILT_DEG = [60, 62, 70, 30, 8, 5, 3, 2, 2, 2, 2, 2]
+PERCHED = [0, 0, 0, 0, 1, 0, 1, 1, 1, 1, 1, 1]
+POWER = [500, 520, 540, 560, 420, 450, 350, 350, 350, 350, 350, 350]
+
+
+def hand_trace(rows=12):
+    trace = metrics.Trace()
+    for k in range(rows):
+        tilt = math.radians(TILT_DEG[k])
+        obs = np.zeros(OBS_SIZE, dtype=np.float32)
+        rotation = np.array(
+            [[1, 0, 0], [0, math.cos(tilt), math.sin(tilt)], [0, -math.sin(tilt), math.cos(tilt)]]
+        )
+        obs[OBS_SLICES["rotation"]] = rotation.ravel()  # column 2 (body +z) = (0, sin, cos)
+        info = {
+            "time_s": 0.5 * k,
+            "position": np.array([0.0, 0.1 * k, -1.0 + 0.08 * k]),
+            "velocity": np.zeros(3),
+            "power_w": POWER[k],
+            "energy_j": 50.0 * k,
+            "perched": bool(PERCHED[k]),
+            "guard_contacts": np.array([k >= 3, False, False, False]),
+            "crashed": False,
+            "impact_speed_m_s": {3: 0.7, 4: 0.2}.get(k, 0.0),
+            "hover_power_w": 500.0,
+            "is_success": True,
+        }
+        trace.record(obs, info)
+        if k:
+            trace.compute_s.append(0.002)
+    return trace
+
+
+def test_metrics_of_a_hand_made_trace_equal_the_hand_computed_values():
+    result = metrics.episode_metrics(hand_trace(), perch_tilt_deg=10.0)
+    assert result["success"] is True and result["crashed"] is False and result["steps"] == 11
+    assert result["time_to_perch_s"] == pytest.approx(3.0)
+    assert result["tilt_time_s"] == pytest.approx(1.0)
+    assert result["impact_speed_m_s"] == pytest.approx(0.7)
+    assert result["perched_power_w"] == pytest.approx(360.0)
+    assert result["power_saving"] == pytest.approx(0.28)
+    assert result["energy_to_perch_plus_2s_j"] == pytest.approx(500.0)
+    assert result["compute_ms_per_step"] == pytest.approx(2.0)
+
+
+def test_metrics_are_undefined_where_the_episode_does_not_get_there():
+    short = metrics.episode_metrics(hand_trace(rows=10), perch_tilt_deg=10.0)  # ends at 4.5 s < 3 + 2
+    assert short["time_to_perch_s"] == pytest.approx(3.0) and short["energy_to_perch_plus_2s_j"] is None
+    never = metrics.episode_metrics(hand_trace(rows=3), perch_tilt_deg=10.0)
+    assert (
+        never["time_to_perch_s"] is None and never["perched_power_w"] is None and never["tilt_time_s"] is None
+    )
+    assert never["impact_speed_m_s"] is None and never["power_saving"] is None
+    assert metrics.final_perch_index(np.ones(4, bool)) == 0
+    assert metrics.final_perch_index(np.array([1, 1, 0], bool)) is None
+    level = np.tile([0.0, 0.0, 1.0], (5, 1))  # the start already satisfies the target
+    assert metrics.tilt_time_s(np.arange(5.0), level, 10.0) == 0.0
+
+
+def test_position_rmse_is_about_the_mean():
+    points = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 2, 0], [0, -2, 0]]) + [0.3, -4.0, 7.0]
+    assert metrics.position_rmse_m(points) == pytest.approx(math.sqrt(2.5))
+
+
+def test_cell_record_counts_successes_with_the_wilson_interval():
+    def episode(index, success, power):
+        result = {"success": success, "crashed": not success, "perched_power_w": power}
+        result.update(dict.fromkeys(set(aggregate.NOMINAL_METRICS) - {"perched_power_w"}))
+        return {
+            "task": {"index": index, "seed": 10 + index, "kind": "nominal"},
+            "result": result,
+            "error": None,
+        }
+
+    episodes = [episode(0, True, 300.0), episode(1, False, None), episode(2, True, 340.0)]
+    episodes.append({"task": {"index": 3, "seed": 13, "kind": "nominal"}, "result": None, "error": "boom"})
+    record = aggregate.cell_record("p", 90.0, "nominal", episodes)
+    assert record["successes"] == 2 and record["episodes"] == 4 and record["success_rate"] == 0.5
+    # 2 of 4: centre (0.5 + 0.4802) / 1.9604 = 0.5, half 1.96 sqrt(0.0625 + 0.0600) / 1.9604 = 0.3506
+    assert record["success_ci95"] == pytest.approx([0.1500, 0.8500], abs=1e-4)
+    assert record["metrics"]["perched_power_w"] == {"mean": 320.0, "std": 20.0, "n": 2}
+    assert record["metrics"]["time_to_perch_s"]["n"] == 0 and record["errors"] == ["boom"]
+    assert record["seeds"] == [10, 11, 12, 13] and record["crash_rate"] == pytest.approx(1 / 4)
+
+
+def test_episode_seeds_depend_on_every_part_of_the_name():
+    seeds = {
+        benchmark.episode_seed(0, "a", 0.0, "nominal", 0),
+        benchmark.episode_seed(1, "a", 0.0, "nominal", 0),
+        benchmark.episode_seed(0, "b", 0.0, "nominal", 0),
+        benchmark.episode_seed(0, "a", 45.0, "nominal", 0),
+        benchmark.episode_seed(0, "a", 0.0, "gust", 0),
+        benchmark.episode_seed(0, "a", 0.0, "nominal", 1),
+    }
+    assert len(seeds) == 6 and all(0 <= s < 2**31 for s in seeds)
+    assert benchmark.episode_seed(0, "a", 0.0, "nominal", 0) == benchmark.episode_seed(
+        0, "a", 0.0, "nominal", 0
+    )
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("inclines", (0.0, 200.0), "--inclines"),
+        ("episodes", 0, "--episodes"),
+        ("workers", 0, "--workers"),
+        ("backend", "mpi", "--backend"),
+        ("gust_seconds", -1.0, "--gust-seconds"),
+    ],
+)
+def test_bad_options_name_the_option_and_its_range(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        BenchmarkConfig(**{field: value}).check()
+
+
+# ------------------------------------------------------------------ whole runs
+def small_config(out, **changes):
+    base = {
+        "policies": (HOLD_START, PPO),
+        "inclines": (0.0, 90.0),
+        "episodes": 2,
+        "seed": 3,
+        "wind": True,
+        "gust_seconds": 0.5,
+        "episode_seconds": 3.0,
+        "out": str(out),
+        "workers": 1,
+        "video": False,
+    }
+    return BenchmarkConfig(**{**base, **changes})
+
+
+def without_timings(records):
+    """Records minus the wall-clock metric, which is the only thing allowed to differ."""
+    stripped = json.loads(json.dumps(records))
+    for record in stripped:
+        for name in aggregate.TIMING_METRICS:
+            record["metrics"].pop(name, None)
+    return stripped
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    return out, run_benchmark(small_config(out), progress=False)
+
+
+def test_results_validate_against_the_schema_and_hold_every_output(first_run):
+    import jsonschema
+
+    out, outcome = first_run
+    results = json.loads((out / "results.json").read_text())
+    jsonschema.validate(results, json.loads(SCHEMA_PATH.read_text()))
+    assert len(results["records"]) == 2 * 2 * 2  # policies x inclines x conditions
+    assert [p["action_type"] for p in results["policies"]] == ["rates", "attitude"]
+    hold = [r for r in results["records"] if r["policy"] == "HoldStart" and r["condition"] == "nominal"]
+    assert all(r["success_rate"] == 0.0 and r["crash_rate"] == 0.0 for r in hold)  # hovers, never perches
+    assert all(r["metrics"]["compute_ms_per_step"]["n"] == 2 for r in hold)
+    gust = [r for r in results["records"] if r["condition"] == "gust"]
+    assert all(r["metrics"]["hover_rmse_m"]["n"] == 2 for r in gust)
+    assert (
+        results["generalisation"][0]["policy"] == PPO
+        and results["generalisation"][0]["trained_at_deg"] == 0.0
+    )
+    assert set(results["aggregates"]["policies"]) == {"HoldStart", PPO}
+    assert results["aggregates"]["policies"]["HoldStart"]["iqm"] == 0.0
+    for name in ("results.md", "results.csv", "success_power.png", "trajectories.png", "gust.png"):
+        assert (out / name).stat().st_size > 100
+    assert "| HoldStart | 90 | 0/2" in (out / "results.md").read_text()
+    assert len((out / "results.csv").read_text().splitlines()) == 1 + 8
+    assert not list(out.rglob(".*.tmp*"))  # no temporary file left behind
+
+
+def test_same_seed_same_results_across_worker_counts_and_resume_recomputes_nothing(first_run, tmp_path):
+    out, outcome = first_run
+    parallel = run_benchmark(small_config(tmp_path, workers=2), progress=False)
+    assert parallel.computed == outcome.computed == 2 * 2 * 2 * 2 + 2 * 2  # + hovering references
+    assert without_timings(parallel.results["records"]) == without_timings(outcome.results["records"])
+    assert parallel.results["aggregates"] == outcome.results["aggregates"]
+    resumed = run_benchmark(small_config(tmp_path, resume=True), progress=False)
+    assert resumed.computed == 0 and resumed.cached == parallel.computed
+    assert resumed.results["records"] == parallel.results["records"]
+    # an interrupted run: two episodes missing, one cache file torn; only those three run again
+    files = sorted((tmp_path / "episodes").glob("*.json"))
+    files[0].unlink()
+    files[1].unlink()
+    files[2].write_text('{"task": {')
+    again = run_benchmark(small_config(tmp_path, resume=True), progress=False)
+    assert again.computed == 3
+    assert without_timings(again.results["records"]) == without_timings(parallel.results["records"])
+    other_seed = run_benchmark(small_config(tmp_path, resume=True, seed=4, wind=False), progress=False)
+    assert other_seed.cached == 0  # a different request never reuses another's episodes
+
+
+def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tmp_path, capsys):
+    from perch_gym.cli import main
+
+    corrupt = tmp_path / "ppo_corrupt.zip"
+    corrupt.write_bytes(b"not a zip at all")
+    missing = tmp_path / "nowhere" / "sac_missing.zip"
+    argv = ["benchmark", "--policies", HOLD_START, str(missing), str(corrupt), "scripted", "--inclines", "45"]
+    argv += ["--episodes", "1", "--episode-seconds", "0.5", "--workers", "1", "--no-video"]
+    code = main(argv + ["--out", str(tmp_path / "out")])
+    assert code == benchmark.EXIT_POLICY_ERROR
+    stderr = capsys.readouterr().err
+    assert "sac_missing.zip" in stderr and "ppo_corrupt.zip" in stderr
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    errors = " ".join(e["error"] for e in results["errors"])
+    assert "sac_missing.zip" in errors and "ppo_corrupt.zip" in errors
+    assert [r["policy"] for r in results["records"]] == ["HoldStart"]
+    md = (tmp_path / "out" / "results.md").read_text()
+    assert "ppo_corrupt.zip" in md and "| HoldStart | 45 |" in md
+    if results["unavailable"]:  # until baselines/scripted.py lands
+        assert results["unavailable"][0]["policy"] == "scripted"
+        assert "scripted: not available (" in md
+
+
+def test_the_perched_gust_test_holds_a_perched_vehicle_still():
+    from perch_gym.policies import policy_files
+
+    task = EpisodeTask(PPO, str(policy_files(PPO)), "attitude", 0.0, "gust", 0, 5, False, 4.0, 1.0, True)
+    result = run_task(task)
+    assert result["perched"] and result["held"] and result["gust_start_s"] >= 1.0
+    hover = run_task(EpisodeTask("hover", "hover", "rates", 0.0, "hover", 0, 5, False, 4.0, 1.0, True))
+    assert hover["held"] and hover["rmse_m"] > 10 * result["rmse_m"]  # the paper: 0.06 m vs 0.003 m
+    assert len(hover["error_m"]) == 10 and hover["error_dt_s"] == pytest.approx(0.1)
+
+
+@pytest.mark.slow  # Ray (~250 MB, ~10 s to start) is an optional extra; .ci/run installs it for the slow part
+def test_ray_backend_gives_the_local_results(first_run, tmp_path):
+    ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'perch_gym[ray]'")
+    out, outcome = first_run
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        config = small_config(tmp_path, policies=(PPO,), backend="ray")
+        remote = run_benchmark(config, progress=False)
+    finally:
+        ray.shutdown()
+    local = [r for r in outcome.results["records"] if r["policy"] == PPO]
+    assert without_timings(remote.results["records"]) == without_timings(local)
