@@ -104,22 +104,19 @@ def gust_figure(results: dict[str, Any], episodes: list[dict], out: Path) -> Pat
     series = [(p["name"], "gust") for p in results["policies"]] + [(HOVER_REFERENCE, "hover")]
     for j, incline in enumerate(inclines):
         ax = axes[0, j]
-        for name, kind in series:
-            for e in cells.get((name, float(incline), kind), []):
-                result = e.get("result") or {}
-                error = result.get("error_m")
-                if error:
-                    ax.plot(
-                        result["error_dt_s"] * np.arange(len(error)),
-                        1000.0 * np.asarray(error),
-                        label=name,
-                        linewidth=1,
-                    )
+        for k, (name, kind) in enumerate(series):  # one colour per series in every panel
+            cell = sorted(cells.get((name, float(incline), kind), []), key=lambda e: e["task"]["index"])
+            held = [e["result"] for e in cell if (e["result"] or {}).get("held")]
+            if held:  # one curve: the lowest-index episode that held through the gust
+                error = 1000.0 * np.asarray(held[0]["error_m"])
+                times = held[0]["error_dt_s"] * np.arange(len(error))
+                ax.plot(times, error, f"C{k}", label=name, linewidth=1)
         ax.set_title(f"{incline:g} deg", fontsize=9)
         ax.set_xlabel("time in gust (s)", fontsize=8)
         if j == 0:
             ax.set_ylabel("position error (mm)")
-            ax.legend(fontsize=7)
+    handles = [plt.Line2D([], [], color=f"C{k}", label=name) for k, (name, _) in enumerate(series)]
+    axes[0, 0].legend(handles=handles, fontsize=7)
     return _save(fig, out / "gust.png")
 
 

@@ -164,8 +164,6 @@ def _gust_result(task: EpisodeTask) -> dict[str, Any]:
     env.close()
     compute = result.pop("compute_s")
     result["compute_ms_per_step"] = float(1000.0 * np.mean(compute)) if compute else None
-    if not task.keep_path:
-        result.pop("error_m")
     return result
 
 
