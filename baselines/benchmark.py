@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import inspect
 import json
 import os
 import re
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -113,6 +115,9 @@ def _resolve_factory(name: str, source: str) -> PolicyEntry:
         entry.unavailable = f"{type(error).__name__}: {error}"
         return entry
     entry.action_type = getattr(factory, "action_type", "rates")
+    source_file = inspect.getsourcefile(factory)
+    if source_file:  # an edited factory module invalidates its cached episodes
+        entry.digest = hashlib.sha256(Path(source_file).read_bytes()).hexdigest()[:16]
     return entry
 
 
@@ -155,6 +160,20 @@ def resolve_policies(names: tuple[str, ...] | None) -> list[PolicyEntry]:
             entries.append(entry)
         else:
             entries.append(_resolve_file(name))
+    return _unique_names(entries)
+
+
+def _unique_names(entries: list[PolicyEntry]) -> list[PolicyEntry]:
+    """Drop repeats of a source; tell clashing names (two runs' ``model.zip``) apart by folder, then path."""
+    unique: dict[str, PolicyEntry] = {}
+    for entry in entries:  # entries without a source (errors) are all kept
+        unique.setdefault(entry.source or f"#{len(unique)}", entry)
+    entries = list(unique.values())
+    for widen in (lambda e: f"{Path(e.source).parent.name}/{e.name}", lambda e: e.source or e.name):
+        counts = Counter(e.name for e in entries)
+        for entry in entries:
+            if counts[entry.name] > 1 and entry.source:
+                entry.name = widen(entry)
     return entries
 
 

@@ -277,3 +277,18 @@ def test_ray_backend_gives_the_local_results(first_run, tmp_path):
         ray.shutdown()
     local = [r for r in outcome.results["records"] if r["policy"] == PPO]
     assert without_timings(remote.results["records"]) == without_timings(local)
+
+
+def test_policies_with_clashing_names_get_told_apart_and_repeats_dropped(tmp_path):
+    import shutil
+
+    from perch_gym.policies import policy_files
+
+    for run in ("run_a", "run_b"):
+        (tmp_path / run).mkdir()
+        shutil.copy(policy_files(PPO), tmp_path / run / "model.zip")
+    a, b = str(tmp_path / "run_a" / "model.zip"), str(tmp_path / "run_b" / "model.zip")
+    entries = benchmark.resolve_policies((a, b, a, HOLD_START))
+    assert [e.name for e in entries] == ["run_a/model", "run_b/model", "HoldStart"]
+    assert entries[0].digest == entries[1].digest and entries[0].action_type == "rates"  # no card beside it
+    assert len(entries[2].digest) == 16  # the factory's source file
