@@ -52,6 +52,7 @@ class BenchmarkConfig:
     policies: tuple[str, ...] | None = None  # None: scripted + every shipped policy
     inclines: tuple[float, ...] = DEFAULT_INCLINES
     episodes: int = DEFAULT_EPISODES
+    gust_episodes: int | None = None  # None: ``episodes``; fewer keeps a slow policy's run short
     seed: int = 0
     randomize: bool = True
     wind: bool = False
@@ -76,6 +77,8 @@ class BenchmarkConfig:
             raise ValueError(f"--seed must be in [0, 2**31), got {self.seed}")
         if not 0.1 <= self.gust_seconds <= 600.0:
             raise ValueError(f"--gust-seconds must be in [0.1, 600] s, got {self.gust_seconds}")
+        if self.gust_episodes is not None and not 1 <= self.gust_episodes <= 100_000:
+            raise ValueError(f"--gust-episodes must be in [1, 100000], got {self.gust_episodes}")
         if self.episode_seconds is not None and not 0.1 <= self.episode_seconds <= 600.0:
             raise ValueError(f"--episode-seconds must be in [0.1, 600] s, got {self.episode_seconds}")
         if not 1 <= self.workers <= 1024:
@@ -189,11 +192,12 @@ def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[Ep
     common = {"randomize": config.randomize, "episode_seconds": config.episode_seconds}
     common["gust_seconds"] = config.gust_seconds
     conditions = ("nominal", "gust") if config.wind else ("nominal",)
+    counts = {"nominal": config.episodes, "gust": config.gust_episodes or config.episodes}
     tasks = []
     for policy in runnable:
         for incline in config.inclines:
             for kind in conditions:
-                for index in range(config.episodes):
+                for index in range(counts[kind]):
                     seed = episode_seed(config.seed, policy.name, incline, kind, index)
                     task = EpisodeTask(
                         policy.name, policy.source, policy.action_type, incline, kind, index, seed
@@ -201,7 +205,7 @@ def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[Ep
                     tasks.append(replace(task, keep_path=index == 0, **common))
     if config.wind:
         for incline in config.inclines:
-            for index in range(config.episodes):
+            for index in range(counts["gust"]):
                 seed = episode_seed(config.seed, HOVER_REFERENCE, incline, "gust", index)
                 task = EpisodeTask(HOVER_REFERENCE, HOVER_REFERENCE, "rates", incline, "hover", index, seed)
                 tasks.append(replace(task, keep_path=index == 0, **common))
@@ -330,6 +334,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gust-seconds", type=float, default=None, help="gust window, s (default 25, quick 10)"
     )
     parser.add_argument(
+        "--gust-episodes", type=int, default=None, help="gust episodes per cell (default: --episodes)"
+    )
+    parser.add_argument(
         "--episode-seconds", type=float, default=None, help="episode time limit, s (default: env's)"
     )
     parser.add_argument(
@@ -361,6 +368,7 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
         randomize=args.randomize,
         wind=args.wind or args.quick,
         gust_seconds=gust_seconds,
+        gust_episodes=args.gust_episodes,
         episode_seconds=args.episode_seconds,
         out=args.out,
         workers=args.workers,

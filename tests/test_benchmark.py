@@ -145,6 +145,7 @@ def test_episode_seeds_depend_on_every_part_of_the_name():
         ("workers", 0, "--workers"),
         ("backend", "mpi", "--backend"),
         ("gust_seconds", -1.0, "--gust-seconds"),
+        ("gust_episodes", 0, "--gust-episodes"),
     ],
 )
 def test_bad_options_name_the_option_and_its_range(field, value, match):
@@ -229,6 +230,9 @@ def test_same_seed_same_results_across_worker_counts_and_resume_recomputes_nothi
     assert without_timings(again.results["records"]) == without_timings(parallel.results["records"])
     other_seed = run_benchmark(small_config(tmp_path, resume=True, seed=4, wind=False), progress=False)
     assert other_seed.cached == 0  # a different request never reuses another's episodes
+    fewer_gusts = run_benchmark(small_config(tmp_path, resume=True, gust_episodes=1), progress=False)
+    assert fewer_gusts.computed == 0 and fewer_gusts.cached == 2 * 2 * 2 + 2 * 2 * 1 + 2 * 1
+    assert all(r["episodes"] == 1 for r in fewer_gusts.results["records"] if r["condition"] == "gust")
 
 
 def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tmp_path, capsys):

@@ -15,7 +15,7 @@ def test_help_lists_subcommands(capsys):
         main(["--help"])
     assert exit_info.value.code == 0
     out = capsys.readouterr().out
-    for command in ("demo", "perf", "plan", "scenes"):
+    for command in ("benchmark", "demo", "perf", "plan", "scenes"):
         assert command in out
 
 
