@@ -235,9 +235,11 @@ def test_same_seed_same_results_across_worker_counts_and_resume_recomputes_nothi
     assert all(r["episodes"] == 1 for r in fewer_gusts.results["records"] if r["condition"] == "gust")
 
 
-def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tmp_path, capsys):
+def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tmp_path, capsys, monkeypatch):
     from perch_gym.cli import main
 
+    # the scripted policy as it is before baselines/scripted.py lands (and whenever it fails to import)
+    monkeypatch.setattr(benchmark, "SCRIPTED_SOURCE", "perch_gym.baselines.no_such_module:Scripted")
     corrupt = tmp_path / "ppo_corrupt.zip"
     corrupt.write_bytes(b"not a zip at all")
     missing = tmp_path / "nowhere" / "sac_missing.zip"
@@ -253,9 +255,8 @@ def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tm
     assert [r["policy"] for r in results["records"]] == ["HoldStart"]
     md = (tmp_path / "out" / "results.md").read_text()
     assert "ppo_corrupt.zip" in md and "| HoldStart | 45 |" in md
-    if results["unavailable"]:  # until baselines/scripted.py lands
-        assert results["unavailable"][0]["policy"] == "scripted"
-        assert "scripted: not available (" in md
+    assert results["unavailable"][0]["policy"] == "scripted"
+    assert "scripted: not available (ModuleNotFoundError" in md
 
 
 def test_the_perched_gust_test_holds_a_perched_vehicle_still():
