@@ -54,7 +54,7 @@ def success_power_figure(results: dict[str, Any], out: Path) -> Path:
     top.set_ylabel("success rate")
     top.set_ylim(0, 1.05)
     top.legend(fontsize=8)
-    bottom.set_ylabel("mean perched power (W)")
+    bottom.set_ylabel("holding power (W)")
     bottom.set_xticks(x, [f"{a:g}" for a in inclines])
     bottom.set_xlabel("incline (deg)")
     bottom.legend(fontsize=8)

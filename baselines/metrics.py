@@ -20,6 +20,7 @@ from perch_gym.envs.observation import OBS_SLICES
 
 TILT_START_DEG = 5.0  # body +z this far from its start direction = the tilt has begun
 ENERGY_AFTER_PERCH_S = 2.0  # energy is counted from the start to this long after perching
+HOLD_WINDOW_S = 2.0  # the holding power is the mean over the episode's last this-many perched seconds
 
 
 def body_z_in_plane(obs: np.ndarray) -> np.ndarray:
@@ -115,10 +116,21 @@ def impact_speed_m_s(pads: np.ndarray, impact_speed: np.ndarray) -> float | None
     return None if touched.size == 0 else float(impact_speed[touched[0]])
 
 
-def perched_power_w(power_w: np.ndarray, perched: np.ndarray) -> float | None:
-    """Mean electrical power over every perched row, W (None: never perched)."""
-    perched = np.asarray(perched, dtype=bool)
-    return float(np.mean(np.asarray(power_w)[perched])) if perched.any() else None
+def perched_power_w(
+    time_s: np.ndarray, power_w: np.ndarray, perched: np.ndarray, window_s: float = HOLD_WINDOW_S
+) -> float | None:
+    """Holding power: mean electrical power over the last ``window_s`` of the final perched stretch, W.
+
+    The paper's perch power is the power at the throttle that holds (T_perch),
+    not during the push and the search before it; the episode's last
+    seconds are that hold. None when the episode does not end perched.
+    """
+    perch_time = time_to_perch_s(time_s, perched)
+    if perch_time is None:
+        return None
+    time_s = np.asarray(time_s, dtype=float)
+    rows = (time_s >= max(perch_time, time_s[-1] - window_s) - 1e-9) & np.asarray(perched, dtype=bool)
+    return float(np.mean(np.asarray(power_w, dtype=float)[rows]))
 
 
 def energy_to_after_perch_j(time_s: np.ndarray, energy_j: np.ndarray, perched: np.ndarray) -> float | None:
@@ -144,7 +156,7 @@ def episode_metrics(trace: Trace, perch_tilt_deg: float) -> dict[str, Any]:
     a = trace.arrays()
     info = trace.final_info
     hover = float(info["hover_power_w"])
-    power = perched_power_w(a["power_w"], a["perched"])
+    power = perched_power_w(a["time_s"], a["power_w"], a["perched"])
     return {
         "success": bool(info["is_success"]),
         "crashed": bool(info["crashed"]),

@@ -151,6 +151,7 @@ class MpcResult:
             gave no usable answer and the last good plan (or a safe input) was used.
         solve_time_s: wall time of the cycle (update + solve), s.
         remaining: cycles left in the horizon.
+        inputs: the whole remaining input plan ``(remaining, 3)``, first row ``u``.
 
     """
 
@@ -164,6 +165,7 @@ class MpcResult:
     status: str
     solve_time_s: float
     remaining: int
+    inputs: np.ndarray
 
 
 def discrete_model(incline_deg: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -352,14 +354,16 @@ class PerchMpc:
         inputs = x[: self._s0].reshape(n, INPUT_SIZE)[k:]
         self._last_inputs = inputs.copy()
         end = self.free_end(k, state) + self._terminal_gain @ x[: self._s0]
-        return self._result(inputs[0], end, x[self._s0 :], status, k, began)
+        return self._result(inputs, end, x[self._s0 :], status, k, began)
 
-    def _result(self, u, end, slack, status, k, began) -> MpcResult:
+    def _result(self, inputs, end, slack, status, k, began) -> MpcResult:
         slack = np.maximum(np.asarray(slack, dtype=np.float64), 0.0)
+        inputs = np.atleast_2d(np.asarray(inputs, dtype=np.float64))
+        u = inputs[0]
         thrust, roll, pitch = input_attitude(u, self.sign)
         self.cycle += 1
         return MpcResult(
-            u=np.asarray(u, dtype=np.float64).copy(),
+            u=u.copy(),
             thrust=thrust,
             roll=roll,
             pitch=pitch,
@@ -369,15 +373,16 @@ class PerchMpc:
             status=status,
             solve_time_s=time.perf_counter() - began,
             remaining=self.config.horizon - k,
+            inputs=inputs.copy(),
         )
 
     def _fallback(self, k: int, state: np.ndarray, status: str, began: float) -> MpcResult:
         """The next input of the last good plan, else level flight at the least thrust of the case."""
         if self._last_inputs is not None and len(self._last_inputs) > 1:
             self._last_inputs = self._last_inputs[1:]
-            u = self._last_inputs[0]
+            u = self._last_inputs
         else:
-            u = np.array([self.sign * self.config.min_thrust, 0.0, 0.0])
+            u = np.array([[self.sign * self.config.min_thrust, 0.0, 0.0]])
         nan_free = np.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0)
         return self._result(
             u, nan_free, np.full(len(TERMINAL_STATES), np.inf), f"fallback ({status})", k, began

@@ -41,7 +41,7 @@ from perch_gym.baselines.mpc import MpcConfig, PerchMpc
 from perch_gym.baselines.perch_planner import PerchPlan, PlannerConfig, plan_perch
 from perch_gym.baselines.perch_problem import REVERSED_TRAJECTORY_ABOVE_DEG, PerchLimits, PerchProblem
 from perch_gym.baselines.throttle import ThrottleConfig, ThrottleController
-from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, up_in_plane
+from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch, up_in_plane
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
 from perch_gym.frames import plane_rotation
 from perch_gym.params import GRAVITY
@@ -108,6 +108,7 @@ class ScriptedConfig:
     max_brake_seconds: float = 0.15
     flip_climb_m: float = 0.3
     reverse_in_case_a: bool = True
+    level_while_pushing: bool = True
     position_gain: float = 4.0
     velocity_gain: float = 3.0
 
@@ -136,7 +137,8 @@ class ScriptedPerchPolicy:
         diagnostics: one dict per step of the current episode: ``time_s``,
             ``phase``, ``case``, ``throttle_phase``, ``throttle``, ``t_min``,
             ``mpc_solve_time_s``, ``mpc_status``, ``mpc_feasible``,
-            ``plan_solve_time_s``.
+            ``plan_solve_time_s``, ``roll_command_rad``/``pitch_command_rad``
+            (the plane-relative attitude asked for, before contact).
 
     """
 
@@ -194,6 +196,7 @@ class ScriptedPerchPolicy:
         self.phase_start_s = 0.0
         self.plan: PerchPlan | None = None
         self.plan_time_s = 0.0
+        self._new_plan = False
         self.hold_point = np.asarray(obs[_POS], dtype=np.float64).copy()
         self._flip_axis: np.ndarray | None = None
         self.phase = "flip" if self.trajectory_sign < 0 else "trajectory"
@@ -230,6 +233,7 @@ class ScriptedPerchPolicy:
         began = time.perf_counter()
         self.plan = plan_perch(problem, self.config.planner, start=start)
         self.plan_time_s = time.perf_counter() - began
+        self._new_plan = True
         self._enter("trajectory")
 
     def _slide_bound(self) -> float:
@@ -245,25 +249,27 @@ class ScriptedPerchPolicy:
         episode_start: Any = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """SB3's ``predict`` for one observation ``(32,)``: ``(action, state)``.
+        """SB3's ``predict`` for one observation ``(32,)`` (or ``(1, 32)``): ``(action, state)``.
 
         ``episode_start`` truthy (or the first call) starts a new episode. The
         policy keeps its own phase machine, so ``state`` is handed back as
         given; it is always deterministic.
         """
         obs = np.asarray(observation, dtype=np.float64)
-        if obs.shape != (OBS_SIZE,):
+        batched = obs.shape == (1, OBS_SIZE)  # SB3's evaluate_policy hands over a VecEnv of one
+        if obs.shape != (OBS_SIZE,) and not batched:
             raise ValueError(
                 "ScriptedPerchPolicy drives one env: observation must have shape "
-                f"({OBS_SIZE},), got {obs.shape}"
+                f"({OBS_SIZE},) or (1, {OBS_SIZE}), got {obs.shape}"
             )
+        obs = obs.reshape(OBS_SIZE)
         if episode_start is not None and bool(np.any(episode_start)):
             self.reset()
         if not self._started:
             self._begin(obs)
         action = self._act(obs)
         self.time_s += self.dt
-        return action, state
+        return (action[None, :] if batched else action), state
 
     def _act(self, obs: np.ndarray) -> np.ndarray:
         p, v = obs[_POS], obs[_VEL]
@@ -279,7 +285,6 @@ class ScriptedPerchPolicy:
             action = self.cascade.track(p, v, rot, self.up, self.hold_point, sign=-1)
             if self.time_s - self.phase_start_s >= self.config.settle_seconds:
                 self._plan(obs)
-                record["plan_solve_time_s"] = self.plan_time_s
         elif self.phase == "trajectory":
             t = self.time_s - self.phase_start_s
             if t >= self.plan.duration:
@@ -294,13 +299,17 @@ class ScriptedPerchPolicy:
         else:
             throttle = self.throttle.step(p, v, pads_on)
             fraction = thrust_fraction(throttle, self.curve) if throttle > 0.0 else 0.0
-            if self.throttle.phase in ("push", "recover"):
+            if self.config.level_while_pushing and self.throttle.phase in ("push", "recover"):
                 # While pressing on (perhaps on two guards), turn flat onto all four.
                 action = self.cascade.axis_action(fraction * GRAVITY / self.hover_fraction, _PLANE_Z, rot)
             else:
                 action = np.array([fraction, 0.0, 0.0, 0.0], dtype=np.float32)
             record.update(throttle=throttle, throttle_phase=self.throttle.phase, t_min=self.throttle.t_min)
         record["phase"] = self.phase
+        if self._new_plan:
+            record["plan_solve_time_s"], self._new_plan = self.plan_time_s, False
+        if self.phase != "throttle":
+            record["roll_command_rad"], record["pitch_command_rad"] = plane_roll_pitch(self.cascade.last_axis)
         self.diagnostics.append(record)
         return action
 

@@ -85,6 +85,7 @@ class CascadeController:
         self.reverse_ratio = float(reverse_ratio)
         self.kp, self.kd = float(kp), float(kd)
         self._max_rates = np.asarray(self.gains.max_rate_rad_s, dtype=np.float64)
+        self.last_axis = np.array([0.0, 0.0, 1.0])  # the latest body +z target (plane frame), for plots
 
     def collective(self, thrust: float) -> float:
         """Collective action for a signed specific thrust ``thrust`` (m/s^2)."""
@@ -125,6 +126,7 @@ class CascadeController:
         yaw_gain: float = 2.0,
     ) -> np.ndarray:
         """Action for signed thrust ``thrust`` (m/s^2) with body +z turned to ``axis`` (plane frame)."""
+        self.last_axis = np.asarray(axis, dtype=np.float64)
         # Keep the nose along plane x: yaw rate from (body x cross plane x) . body z.
         bx, bz = rotation[:, 0], rotation[:, 2]
         yaw_rate = yaw_gain * float(bx[2] * bz[1] - bx[1] * bz[2])

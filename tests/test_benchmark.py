@@ -76,8 +76,9 @@ def test_metrics_of_a_hand_made_trace_equal_the_hand_computed_values():
     assert result["time_to_perch_s"] == pytest.approx(3.0)
     assert result["tilt_time_s"] == pytest.approx(1.0)
     assert result["impact_speed_m_s"] == pytest.approx(0.7)
-    assert result["perched_power_w"] == pytest.approx(360.0)
-    assert result["power_saving"] == pytest.approx(0.28)
+    # Holding power: rows of the final perched stretch in the last 2 s (t = 3.5 .. 5.5 s).
+    assert result["perched_power_w"] == pytest.approx(350.0)
+    assert result["power_saving"] == pytest.approx(0.30)
     assert result["energy_to_perch_plus_2s_j"] == pytest.approx(500.0)
     assert result["compute_ms_per_step"] == pytest.approx(2.0)
 
