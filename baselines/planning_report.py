@@ -11,6 +11,7 @@ from __future__ import annotations
 import pathlib
 import statistics
 import time
+from typing import Any
 
 import numpy as np
 
@@ -164,3 +165,44 @@ def write_case_plots(
         _plot_plan(plan, title, path)
         paths.append(path)
     return paths
+
+
+def mpc_timings(
+    inclines: tuple[float, ...] = (0.0, 45.0, 90.0, 135.0, 180.0), seed: int = 0
+) -> dict[str, Any]:
+    """Per-cycle solve times of the perching MPC in closed loop: nominal scripted perches at ``inclines``.
+
+    Every cycle's wall time (bounds update + OSQP solve) from the policy's
+    diagnostics, pooled over the episodes.
+
+    Returns:
+        ``{"cycles", "median_ms", "p99_ms", "max_ms", "infeasible_cycles"}``.
+
+    """
+    import gymnasium as gym
+
+    from perch_gym.baselines.scripted import ScriptedPerchPolicy
+
+    times, infeasible = [], 0
+    for incline in inclines:
+        env = gym.make("perch_gym/Perch-v0", incline_deg=incline)
+        policy = ScriptedPerchPolicy(env)
+        obs, _ = env.reset(seed=seed)
+        done, first = False, True
+        while not done:
+            action, _ = policy.predict(obs, episode_start=first)
+            first = False
+            obs, _, terminated, truncated, _ = env.step(action)
+            done = terminated or truncated
+        cycles = [d for d in policy.diagnostics if "mpc_solve_time_s" in d]
+        times += [d["mpc_solve_time_s"] for d in cycles]
+        infeasible += sum(not d["mpc_feasible"] for d in cycles)
+        env.close()
+    ms = 1000.0 * np.asarray(times)
+    return {
+        "cycles": int(ms.size),
+        "median_ms": float(np.median(ms)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "infeasible_cycles": int(infeasible),
+    }

@@ -52,12 +52,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_perf(args: argparse.Namespace) -> int:
-    """Measure throughput (and planning time) in one run."""
+    """Measure throughput, MINCO planning and MPC solve times in one run."""
     from perch_gym import perf
 
     with _progress(perf.PROGRESS_TICKS, "perf") as bar:
         results = perf.run(n_steps=args.steps, repeats=args.repeats, progress=bar)
-    results["planning_ms"] = perf.planning_ms(args.plan_repeats)
+    from perch_gym.baselines.planning_report import mpc_timings, planning_timings
+
+    results["planning_ms"] = planning_timings(repeats=args.plan_repeats)
+    results["mpc_ms"] = mpc_timings()
     paths = perf.write_perf_outputs(results, Path(args.out))
     print(perf.perf_table(results))
     print(f"wrote {', '.join(str(path) for path in paths)}")
@@ -117,6 +120,13 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     return benchmark_main(args)
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Run the paper's experiments with the scripted pipeline."""
+    from perch_gym.baselines.reproduce import main as reproduce_main
+
+    return reproduce_main(args)
+
+
 def cmd_curves(args: argparse.Namespace) -> int:
     """Plot the learning curves of training runs."""
     from perch_gym.train.curves import plot_curves
@@ -150,6 +160,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_benchmark_arguments(benchmark)
     benchmark.set_defaults(func=cmd_benchmark)
+
+    reproduce = sub.add_parser(
+        "reproduce",
+        help="the paper's experiments (Figs. 5, 6, 8, 9, 11 and its numbers) with the scripted pipeline",
+    )
+    from perch_gym.baselines.reproduce import add_arguments as add_reproduce_arguments
+
+    add_reproduce_arguments(reproduce)
+    reproduce.set_defaults(func=cmd_reproduce)
 
     demo = sub.add_parser("demo", help="fly the hover/approach demo, optionally to a video")
     demo.add_argument(

@@ -284,15 +284,6 @@ def run(n_steps: int = 5000, repeats: int = 3, progress: Any = None) -> dict[str
     return results
 
 
-def planning_ms(repeats: int) -> dict[str, Any] | str:
-    """MINCO planning times of the paper's cases, or why they are unavailable."""
-    try:
-        from perch_gym.baselines.planning_report import planning_timings
-    except ImportError as error:  # the planner is a separate module
-        return f"unavailable: {error}"
-    return planning_timings(repeats=repeats)
-
-
 def _throughput_rows(results: dict[str, Any]) -> list[list[Any]]:
     """[what, steps/s, / raw physics, / HoverAviary] for every rate in ``results``."""
     raw, aviary = results["raw_mj_step_per_s"], HOVER_AVIARY_STEPS_PER_S
@@ -367,6 +358,11 @@ def perf_table(results: dict[str, Any]) -> str:
         ]
         headers = ["case", "cold median", "cold max", "warm median", "warm max"]
         table += "\nMINCO planning time (ms)\n\n" + markdown_table(headers, plan_rows)
+    mpc = results.get("mpc_ms")
+    if isinstance(mpc, dict):
+        rows = [[mpc["cycles"], mpc["median_ms"], mpc["p99_ms"], mpc["max_ms"], mpc["infeasible_cycles"]]]
+        headers = ["cycles", "median", "99th percentile", "max", "infeasible cycles"]
+        table += "\nPerching MPC solve time per cycle, closed loop (ms)\n\n" + markdown_table(headers, rows)
     return table
 
 
