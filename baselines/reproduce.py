@@ -196,12 +196,13 @@ def _figures(demos: dict[float, dict[str, Any]], gusts: dict[str, Any], out: Pat
     fig.tight_layout()
     written.append(save_figure_atomic(fig, out / "fig6_wall_roll.png"))
     plt.close(fig)
-    # Fig. 8: the throttle search on the ceiling.
-    rows = demos[0.0]["rows"]
+    # Fig. 8: the throttle search on the ceiling, from the first touch.
+    rows = [r for r in demos[0.0]["rows"] if r["phase"] == "throttle"]
     t = np.array([r["time_s"] for r in rows])
+    held_z = rows[-1]["position"][2]
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    axes[0].plot(t, 1000 * np.array([r["position"][2] for r in rows]))
-    axes[0].set_ylabel("plane z (mm)")
+    axes[0].plot(t, 1000 * (np.array([r["position"][2] for r in rows]) - held_z))
+    axes[0].set_ylabel("plane z from the hold (mm)")
     axes[1].plot(t, [r["throttle"] for r in rows])
     axes[1].set_ylabel("throttle")
     axes[2].plot(t, [r["power_w"] for r in rows])
