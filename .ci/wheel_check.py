@@ -15,6 +15,7 @@ import perch_gym
 import perch_gym.baselines.minco
 import perch_gym.baselines.perch_planner
 import perch_gym.baselines.perch_problem
+import perch_gym.baselines.scripted
 import perch_gym.train
 
 site = pathlib.Path(perch_gym.__file__).resolve().parent
@@ -22,10 +23,13 @@ for module in (
     perch_gym.baselines.minco,
     perch_gym.baselines.perch_problem,
     perch_gym.baselines.perch_planner,
+    perch_gym.baselines.scripted,
     perch_gym.train,
 ):
     if site not in pathlib.Path(module.__file__).resolve().parents:
         sys.exit(f"{module.__name__} imported from {module.__file__}, not the installed package at {site}")
+if not (site / "baselines" / "benchmark_schema.json").is_file():
+    sys.exit(f"the wheel ships no baselines/benchmark_schema.json under {site}")
 if not (site / "envs_assets" / "scene.xml").is_file():
     sys.exit(f"the wheel ships no envs_assets/scene.xml under {site}")
 for env_id in perch_gym.ENV_IDS:
@@ -39,3 +43,17 @@ for env_id in perch_gym.ENV_IDS:
         sys.exit(f"{env_id}: non-finite observation")
     env.close()
     print(f"{env_id}: made and stepped from {site}")
+
+# The scripted pipeline perches from the installed package.
+env = gym.make("perch_gym/PerchCeiling-v0", max_episode_seconds=8.0)
+policy = perch_gym.baselines.scripted.ScriptedPerchPolicy(env)
+obs, _ = env.reset(seed=0)
+done, first = False, True
+while not done:
+    action, _ = policy.predict(obs, episode_start=first)
+    first = False
+    obs, _, terminated, truncated, info = env.step(action)
+    done = terminated or truncated
+if not info["is_success"]:
+    sys.exit("the scripted pipeline did not perch on the ceiling from the installed package")
+print("scripted pipeline: perched on the ceiling from the installed package")

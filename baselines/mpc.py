@@ -345,7 +345,7 @@ class PerchMpc:
             return self._fallback(k, state, "bad state", began)
         lo, hi = self._bounds(k, state)
         self._solver.update(l=lo, u=hi)
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)  # a failed solve is reported, not raised
         status = str(result.info.status)
         x = result.x
         usable = result.info.status_val in (1, 2) and x is not None and np.all(np.isfinite(x))
