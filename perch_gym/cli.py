@@ -1,15 +1,16 @@
 """The ``perch-gym`` command line (also ``python -m perch_gym``).
 
-Subcommands: ``benchmark`` (every policy at every incline, with statistics,
-figures and videos), ``demo`` (the main job until the baseline benchmark lands),
-``calibrate`` (fit the vehicle's estimated constants to perching
-measurements), ``perf`` (throughput and planning-time benchmark), ``plan``
+Subcommands: ``benchmark`` (the main job: every policy at every incline, with
+statistics, figures and videos), ``reproduce`` (the paper's experiments with
+the scripted pipeline), ``demo`` (hover and approach under a position
+controller), ``calibrate`` (fit the vehicle's estimated constants to perching
+measurements), ``perf`` (throughput, planning and MPC solve times), ``plan``
 (MINCO perching trajectories for the paper's example planes), ``scenes``
 (pictures of the ceiling, wall and ground scenes), ``train`` (SB3 training
 with checkpoints and resume), ``curves`` (learning curves of a training run).
 This module only parses the arguments and calls each command's module
 (``demo``, ``calibration``, ``perf``, ``baselines.planning_report``,
-``baselines.benchmark``, ``scenes``, ``train``), which writes its files under
+``baselines.benchmark``, ``baselines.reproduce``, ``scenes``, ``train``), which writes its files under
 ``--out``.
 """
 
