@@ -1,13 +1,16 @@
 # PPO for the perching envs, in rl-zoo3's hyperparameter format (one block per env id).
 # Env arguments (action type, randomisation) are in env.yml: rl-zoo3 takes them from
 # --env-kwargs, not from this file.
+# 16 vehicles x 1024 steps per update (batch 512) learn the ceiling steadily where 8 x 1024
+# (batch 256) swung between 20% and 78% success; learning rate 1e-4 with clip 0.1 did not
+# learn at all in 6 M steps (README, Training).
 perch_gym/PerchCeiling-v0: &perch
-  n_envs: 8
-  n_timesteps: !!float 1e7
+  n_envs: 16
+  n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'
   normalize: true
   n_steps: 1024
-  batch_size: 256
+  batch_size: 512
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
