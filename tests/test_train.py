@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import sys
 
 import numpy as np
 import pytest
@@ -95,10 +97,48 @@ def test_the_shipped_ceiling_policy_loads_and_perches():
     assert (POLICY_DIR / "ppo_PerchCeiling-v0.zip").stat().st_size < 5e6
     env = gym.make("perch_gym/PerchCeiling-v0", **card["env_kwargs"])
     successes = 0
-    for seed in range(4):  # seeded, so the count is fixed: the card's 68% makes 0 of 4 a 1% event
+    for seed in range(4):  # seeded, so the count is fixed: at the card's 92%, 2 or fewer of 4 is a 3% event
         obs, _ = env.reset(seed=seed)
         terminated = truncated = False
         while not (terminated or truncated):
             obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
         successes += bool(info["is_success"])
-    assert successes >= 1
+    assert successes >= 3
+
+
+@pytest.mark.slow
+def test_rl_zoo3_trains_from_the_shipped_hyperparameter_file(tmp_path):
+    """rl-zoo3's own CLI reads train/hyperparams/ppo.yml and trains on a perch_gym id."""
+    pytest.importorskip("rl_zoo3")
+    import subprocess
+
+    command = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "ppo",
+        "--env",
+        "perch_gym/PerchCeiling-v0",
+        "--gym-packages",
+        "perch_gym",
+        "--conf-file",
+        str(POLICY_DIR.parent / "hyperparams" / "ppo.yml"),
+        "--n-timesteps",
+        "4096",
+        "--eval-freq",
+        "-1",
+        "-f",
+        str(tmp_path / "logs"),
+        "--env-kwargs",
+        "action_type:'attitude'",
+        "randomize:True",
+    ]
+    done = subprocess.run(
+        command, capture_output=True, text=True, timeout=600, env={**os.environ, "MUJOCO_GL": "egl"}
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    saved = list(
+        (tmp_path / "logs" / "ppo").glob("perch_gym-PerchCeiling-v0_*/perch_gym-PerchCeiling-v0.zip")
+    )
+    assert len(saved) == 1 and saved[0].stat().st_size > 10_000
