@@ -62,13 +62,15 @@ class ScriptedConfig:
         planner: the MINCO optimiser's settings.
         standoff_m: the trajectory ends this far (pads to plane) from the surface, m.
         slide_at_wall_m_s, slide_lead_s: the trajectory's end velocity down
-            the slope is at most ``slide_at_wall - slide_lead g sin(a) max(cos(a), 0)``
+            the slope is at most ``slide_at_wall - slide_lead g sin(a) |cos(a)|``
             m/s. Once the vehicle lies parallel to the plane only friction stops
-            its slide, and on an overhang (0 < a < 90 deg) the normal force that
-            friction needs is the thrust less gravity's pull off the plane: there
+            its slide. On an overhang (0 < a < 90 deg) the normal force that
+            friction needs is the thrust less gravity's pull off the plane, and
+            on a slope beyond 90 deg the reversed-thrust approach is long: there
             the plan must end moving up the slope, so that gravity has brought
-            the slide near zero by the time the guards touch. (Chosen over a
-            sweep of 45 and 90 deg perches.)
+            the slide near zero by the time the guards touch. On the wall
+            (``cos(a) = 0``) the whole thrust presses and a slide of
+            ``slide_at_wall`` is stopped. (Chosen over sweeps at 45, 90 and 135 deg.)
         terminal_normal_speed_m_s: bound on its end speed toward the plane, m/s.
         max_drop_m: the trajectory stays above its start height less this,
             m (or above the end point, where that is lower).
@@ -88,6 +90,13 @@ class ScriptedConfig:
         settle_seconds: reversed hover after the flip, before the plan starts, s.
         flip_climb_m: the flip holds a point this far above where it began, m
             (it loses height while the thrust is horizontal).
+        reverse_in_case_a: case (a)'s MPC flies reversed thrust (the paper);
+            False flies positive thrust as in case (b) (measured worse at 90 deg).
+        level_while_pushing: during the throttle pushes, hold the plane's
+            attitude instead of zero rates, so that a touch on two guards turns
+            flat onto all four.
+        position_gain, velocity_gain: the cascade's position loop, 1/s^2 and 1/s
+            (8/5 and 12/7 were measured worse).
 
     """
 
@@ -187,9 +196,8 @@ class ScriptedPerchPolicy:
             self.problem_case == "a" and self.config.reverse_in_case_a
         )
         self.mpc_sign = -1 if reversed_mpc else 1
-        max_specific = GRAVITY / self.hover_fraction  # all rotors at full thrust, m/s^2
-        self.max_specific = max_specific
-        mpc_config = replace(self.config.mpc, dt=self.dt, max_thrust=min(0.9 * max_specific, 100.0))
+        self.max_specific = GRAVITY / self.hover_fraction  # all rotors at full thrust, m/s^2
+        mpc_config = replace(self.config.mpc, dt=self.dt, max_thrust=min(0.9 * self.max_specific, 100.0))
         self.mpc = PerchMpc(self.incline_deg, self.mpc_sign, mpc_config)
         self.throttle = ThrottleController(self.hover_throttle, self.dt, self.config.throttle)
         self.time_s = 0.0
@@ -203,7 +211,7 @@ class ScriptedPerchPolicy:
         if self.phase == "trajectory":
             self._plan(obs)
         else:
-            self.hold_point = self.hold_point - self.config.flip_climb_m * (-self.up)
+            self.hold_point = self.hold_point + self.config.flip_climb_m * self.up
         self._started = True
 
     def _enter(self, phase: str) -> None:
