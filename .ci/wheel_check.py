@@ -17,6 +17,7 @@ import perch_gym.baselines.perch_planner
 import perch_gym.baselines.perch_problem
 import perch_gym.baselines.scripted
 import perch_gym.train
+from perch_gym.baselines.episodes import run_nominal
 
 site = pathlib.Path(perch_gym.__file__).resolve().parent
 for module in (
@@ -46,14 +47,8 @@ for env_id in perch_gym.ENV_IDS:
 
 # The scripted pipeline perches from the installed package.
 env = gym.make("perch_gym/PerchCeiling-v0", max_episode_seconds=8.0)
-policy = perch_gym.baselines.scripted.ScriptedPerchPolicy(env)
-obs, _ = env.reset(seed=0)
-done, first = False, True
-while not done:
-    action, _ = policy.predict(obs, episode_start=first)
-    first = False
-    obs, _, terminated, truncated, info = env.step(action)
-    done = terminated or truncated
+trace = run_nominal(env, perch_gym.baselines.scripted.ScriptedPerchPolicy(env), seed=0)
+info = trace.final_info
 if not info["is_success"]:
     sys.exit("the scripted pipeline did not perch on the ceiling from the installed package")
 print("scripted pipeline: perched on the ceiling from the installed package")

@@ -40,7 +40,9 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from perch_gym.cascade import plane_roll_pitch
 from perch_gym.params import GRAVITY
+from perch_gym.validation import check_number
 
 STATE_SIZE, INPUT_SIZE = 6, 3
 # Input components, paper order (eq. 2): along plane z, y, x.
@@ -112,9 +114,7 @@ class MpcConfig:
             "eps": (1e-8, 1e-2),
         }
         for name, (lo, hi) in checks.items():
-            value = getattr(self, name)
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+            check_number(name, getattr(self, name), lo, hi)
         if not (2 <= self.horizon <= 500):
             raise ValueError(f"horizon must be in [2, 500], got {self.horizon!r}")
         if not (1 <= self.level_cycles <= self.horizon):
@@ -188,9 +188,8 @@ def input_attitude(u: np.ndarray, sign: int) -> tuple[float, float, float]:
     magnitude = float(np.linalg.norm(u))
     if magnitude < 1e-12:
         return 0.0, 0.0, 0.0
-    axis = sign * np.asarray(u) / magnitude  # body +z in the plane frame (z, y, x components)
-    pitch = -math.asin(max(-1.0, min(1.0, axis[U_X])))
-    roll = math.atan2(axis[U_Y], axis[U_Z])
+    axis = sign * np.asarray(u)[::-1] / magnitude  # body +z in the plane frame, (x, y, z)
+    roll, pitch = plane_roll_pitch(axis)
     return sign * magnitude, roll, pitch
 
 

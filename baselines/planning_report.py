@@ -181,19 +181,14 @@ def mpc_timings(
     """
     import gymnasium as gym
 
+    from perch_gym.baselines.episodes import run_nominal
     from perch_gym.baselines.scripted import ScriptedPerchPolicy
 
     times, infeasible = [], 0
     for incline in inclines:
         env = gym.make("perch_gym/Perch-v0", incline_deg=incline)
         policy = ScriptedPerchPolicy(env)
-        obs, _ = env.reset(seed=seed)
-        done, first = False, True
-        while not done:
-            action, _ = policy.predict(obs, episode_start=first)
-            first = False
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+        run_nominal(env, policy, seed)
         cycles = [d for d in policy.diagnostics if "mpc_solve_time_s" in d]
         times += [d["mpc_solve_time_s"] for d in cycles]
         infeasible += sum(not d["mpc_feasible"] for d in cycles)

@@ -27,10 +27,10 @@ import gymnasium as gym
 import numpy as np
 
 from perch_gym.baselines import gust
+from perch_gym.baselines.episodes import run_nominal
 from perch_gym.baselines.metrics import perched_power_w, tilt_time_s, time_to_perch_s
 from perch_gym.baselines.scripted import ScriptedPerchPolicy
 from perch_gym.cascade import plane_roll_pitch
-from perch_gym.envs.observation import OBS_SLICES
 from perch_gym.results import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 
 INCLINES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)
@@ -45,42 +45,31 @@ PAPER = {
     "tilt_time_s": 2.0,
     "gust_rmse_m": {"hovering": 0.06, "perched": 0.003},
 }
-_ROT = OBS_SLICES["rotation"]
 
 
 def demonstration(incline_deg: float, seed: int) -> dict[str, Any]:
     """One nominal scripted episode at ``incline_deg``: its trace and its figures of merit."""
     env = gym.make("perch_gym/Perch-v0", incline_deg=incline_deg)
     policy = ScriptedPerchPolicy(env)
-    obs, info = env.reset(seed=seed)
-    rows: list[dict[str, Any]] = []
-    done, first = False, True
-    while not done:
-        action, _ = policy.predict(obs, episode_start=first)
-        first = False
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        body_z = obs[_ROT].reshape(3, 3)[:, 2].astype(float)
-        d = policy.diagnostics[-1]
-        rows.append(
-            {
-                "time_s": float(info["time_s"]),
-                "position": np.asarray(info["position"], dtype=float),
-                "body_z": body_z,
-                "roll_feedback_rad": plane_roll_pitch(body_z)[0],
-                "roll_command_rad": d.get("roll_command_rad", math.nan),
-                "power_w": float(info["power_w"]),
-                "perched": bool(info["perched"]),
-                "phase": d["phase"],
-                "throttle": d.get("throttle", math.nan),
-            }
-        )
+    trace = run_nominal(env, policy, seed)
     env.close()
-    t = np.array([r["time_s"] for r in rows])
-    perched = np.array([r["perched"] for r in rows])
-    power = np.array([r["power_w"] for r in rows])
-    body_z = np.array([r["body_z"] for r in rows])
-    tilt = tilt_time_s(t, body_z, env.unwrapped.config.perch_tilt_deg)
+    info = trace.final_info
+    a = {name: series[1:] for name, series in trace.arrays().items() if name != "compute_s"}  # the steps
+    rows = [
+        {
+            "time_s": float(a["time_s"][k]),
+            "position": a["position"][k],
+            "body_z": a["body_z"][k],
+            "roll_feedback_rad": plane_roll_pitch(a["body_z"][k])[0],
+            "roll_command_rad": d.get("roll_command_rad", math.nan),
+            "power_w": float(a["power_w"][k]),
+            "perched": bool(a["perched"][k]),
+            "phase": d["phase"],
+            "throttle": d.get("throttle", math.nan),
+        }
+        for k, d in enumerate(policy.diagnostics)
+    ]
+    t, perched, power = a["time_s"], a["perched"], a["power_w"]
     return {
         "incline_deg": incline_deg,
         "success": bool(info["is_success"]),
@@ -88,7 +77,7 @@ def demonstration(incline_deg: float, seed: int) -> dict[str, Any]:
         "hover_power_w": float(info["hover_power_w"]),
         "holding_power_w": perched_power_w(t, power, perched),
         "time_to_perch_s": time_to_perch_s(t, perched),
-        "tilt_time_s": tilt,
+        "tilt_time_s": tilt_time_s(t, a["body_z"], env.unwrapped.config.perch_tilt_deg),
         "t_min": policy.throttle.t_min,
         "t_perch": policy.throttle.t_perch,
         "throttle_phase": policy.throttle.phase,

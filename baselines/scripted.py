@@ -41,9 +41,9 @@ from perch_gym.baselines.mpc import MpcConfig, PerchMpc
 from perch_gym.baselines.perch_planner import PerchPlan, PlannerConfig, plan_perch
 from perch_gym.baselines.perch_problem import REVERSED_TRAJECTORY_ABOVE_DEG, PerchLimits, PerchProblem
 from perch_gym.baselines.throttle import ThrottleConfig, ThrottleController
-from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch, up_in_plane
+from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.frames import plane_rotation
+from perch_gym.frames import plane_rotation, up_in_plane_from
 from perch_gym.params import GRAVITY
 from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
 
@@ -178,7 +178,7 @@ class ScriptedPerchPolicy:
     def _begin(self, obs: np.ndarray) -> None:
         sin_a, cos_a = (float(v) for v in obs[_INCLINE])
         self.incline_deg = min(max(math.degrees(math.atan2(sin_a, cos_a)), 0.0), 180.0)
-        self.up = up_in_plane(sin_a, cos_a)
+        self.up = up_in_plane_from(sin_a, cos_a)
         self.rotation = plane_rotation(self.incline_deg)  # plan frame (world, yaw 0) from plane
         self.hover_fraction = min(max(hover_fraction_from_rotors(obs), 0.05), 0.95)
         self.hover_throttle = command_for_fraction(self.hover_fraction, self.curve)

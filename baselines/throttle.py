@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perch_gym.validation import check_number
+
 PHASES = ("push", "search", "recover", "settle", "hold", "rotors_off")
 
 
@@ -69,9 +71,7 @@ class ThrottleConfig:
             ("slip_m", 1e-4, 0.5),
             ("rotors_off_throttle", 0.0, 0.5),
         ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and lo <= value <= hi):
-                raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+            check_number(name, getattr(self, name), lo, hi)
         if self.min_pads not in (1, 2, 3, 4):
             raise ValueError(f"min_pads must be 1..4, got {self.min_pads!r}")
 

@@ -33,11 +33,6 @@ CASCADE_ACTION_TYPES = ("rates", "attitude")
 _ROTOR = OBS_SLICES["rotor_speed"]
 
 
-def up_in_plane(sin_incline: float, cos_incline: float) -> np.ndarray:
-    """World up in the plane frame (plane +y runs down the slope)."""
-    return np.array([0.0, -sin_incline, cos_incline])
-
-
 def hover_fraction_from_rotors(observation: np.ndarray) -> float:
     """Thrust fraction that holds 1 g: mean (rotor speed / max)^2 of a vehicle hovering in free air."""
     speeds = np.asarray(observation[_ROTOR], dtype=np.float64)

@@ -24,7 +24,12 @@ def plane_rotation(incline_deg: float, yaw_deg: float = 0.0) -> np.ndarray:
 def up_in_plane(incline_deg: float) -> np.ndarray:
     """World up expressed in the plane frame (independent of yaw): (0, -sin a, cos a)."""
     a = math.radians(incline_deg)
-    return np.array([0.0, -math.sin(a), math.cos(a)])
+    return up_in_plane_from(math.sin(a), math.cos(a))
+
+
+def up_in_plane_from(sin_incline: float, cos_incline: float) -> np.ndarray:
+    """:func:`up_in_plane` from the incline's sine and cosine (the observation carries those)."""
+    return np.array([0.0, -sin_incline, cos_incline])
 
 
 def plane_quaternion(plane_rot: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ import numpy as np
 from perch_gym.cascade import CascadeController
 from perch_gym.control import ControllerGains
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
+from perch_gym.frames import up_in_plane_from
 from perch_gym.params import GRAVITY
 
 
@@ -81,7 +82,7 @@ class HoverController:
         actions = np.empty((len(rows), 4), dtype=np.float32)
         for k, row in enumerate(rows):
             sin_a, cos_a = row[OBS_SLICES["incline"]]
-            up_in_plane = np.array([0.0, -sin_a, cos_a])  # world up in the plane frame
+            up_in_plane = up_in_plane_from(sin_a, cos_a)
             rotation = row[OBS_SLICES["rotation"]].reshape(3, 3).astype(np.float64)
             actions[k] = self.action(
                 row[OBS_SLICES["position"]], row[OBS_SLICES["velocity"]], rotation, up_in_plane

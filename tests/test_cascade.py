@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from perch_gym import control
-from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch, up_in_plane
+from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
+from perch_gym.frames import up_in_plane_from
 from perch_gym.params import GRAVITY
 
-UP = up_in_plane(0.0, 1.0)  # ceiling: world up is plane +z
+UP = up_in_plane_from(0.0, 1.0)  # ceiling: world up is plane +z
 
 
 def rotation_about_x(angle):
