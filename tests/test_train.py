@@ -142,3 +142,98 @@ def test_rl_zoo3_trains_from_the_shipped_hyperparameter_file(tmp_path):
         (tmp_path / "logs" / "ppo").glob("perch_gym-PerchCeiling-v0_*/perch_gym-PerchCeiling-v0.zip")
     )
     assert len(saved) == 1 and saved[0].stat().st_size > 10_000
+
+
+def test_curriculum_promotes_on_the_training_success_rate(tmp_path):
+    import stable_baselines3 as sb3
+
+    from perch_gym.sb3 import make_vec_env
+    from perch_gym.train.curriculum import Curriculum, CurriculumCallback
+
+    venv = make_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0, num_threads=1)
+    from stable_baselines3.common.logger import Logger
+
+    model = sb3.PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    stages = ({"incline_deg": 0.0, "start_distance": 0.6}, {"incline_deg": [20.0, 30.0], "start_distance": 0.8})
+    callback = CurriculumCallback(Curriculum(stages, promote_at=0.5, window=4), tmp_path / "curriculum.csv")
+    callback.init_callback(model)
+    callback.on_training_start(locals(), globals())
+    assert venv.get_attr("incline_range_deg") == [(0.0, 0.0)] * 2
+    assert venv.get_attr("config")[0].start_distance == 0.6
+
+    def finish(*successes):  # two vehicles end an episode each
+        callback.update_locals({"dones": np.ones(2, bool), "infos": [{"is_success": s} for s in successes]})
+        callback.on_step()
+
+    finish(True, False)
+    finish(False, False)  # 1 of 4: stays
+    assert callback.stage == 0
+    finish(True, True)  # the last 4: 3 of 4 >= 0.5: promoted
+    assert callback.stage == 1 and callback.final
+    assert venv.get_attr("incline_range_deg") == [(20.0, 30.0)] * 2
+    obs = venv.reset()
+    distance = np.linalg.norm(venv.vector_env.envs[0].sim.data.qpos[:3] - venv.vector_env.envs[0].sim.plane_centre)
+    assert abs(distance - 0.8) < 0.1 and np.all(np.isfinite(obs))
+    incline = venv.get_attr("sim")[0].incline_deg
+    assert 20.0 <= incline <= 30.0
+    rows = (tmp_path / "curriculum.csv").read_text().splitlines()
+    assert rows[0].startswith("timesteps,wall_clock_s,stage") and len(rows) == 3
+
+
+def test_configure_start_is_checked_and_leaves_a_bad_request_undone():
+    env = gym.make("perch_gym/PerchCeiling-v0").unwrapped
+    with pytest.raises(ValueError, match="start_distance"):
+        env.configure_start(start_distance=0.25)  # the vehicle would start within 5 cm of the board
+    with pytest.raises(ValueError, match="incline_deg"):
+        env.configure_start(incline_deg=200.0)
+    assert env.incline_range_deg == (0.0, 0.0) and env.config.start_distance == 1.0
+
+
+def test_warm_start_and_curriculum_from_the_cli(tmp_path):
+    import stable_baselines3 as sb3
+    import torch
+
+    source = run_args(tmp_path, "ppo")
+    train(source)
+    src_zip = tmp_path / "ppo" / "model.zip"
+    warm = build_parser().parse_args(
+        [
+            "--out", str(tmp_path / "warm"), "--hyperparams", str(small_hyperparams(tmp_path, "ppo")),
+            "--init-from", str(src_zip), "--curriculum",
+            "--checkpoint-every", "256", "--eval-every", "512", "--eval-episodes", "2", "--final-episodes", "2",
+            *SMALL["ppo"],
+        ]
+    )  # fmt: skip
+    card = train(warm)
+    assert card["init_from"]["policy"] == str(src_zip)
+    assert card["curriculum"]["schedule"] == "default" and card["curriculum"]["reached_stage"] == 0
+    assert (tmp_path / "warm" / "curriculum.csv").is_file()
+    run = json.loads((tmp_path / "warm" / "run.json").read_text())
+    assert run["curriculum_stage"] == 0
+
+    def weights(path):
+        return torch.cat([p.flatten() for p in sb3.PPO.load(path, device="cpu").policy.parameters()])
+
+    def fresh():
+        from perch_gym.sb3 import make_vec_env
+
+        venv = make_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=3, num_threads=1, action_type="attitude")
+        return torch.cat([p.flatten() for p in sb3.PPO("MlpPolicy", venv, seed=3, device="cpu").policy.parameters()])
+
+    src, warmed = weights(src_zip), weights(tmp_path / "warm" / "model.zip")
+    # 1024 steps of PPO move the copied weights a little; a fresh start is far from them.
+    assert torch.norm(warmed - src) < 0.5 * torch.norm(fresh() - src)
+
+
+def test_every_shipped_curriculum_stage_is_a_valid_start():
+    from perch_gym.train.curriculum import load_curriculum
+
+    for env_id in perch_gym.ENV_IDS:
+        env = gym.make(env_id, randomize=True).unwrapped
+        curriculum = load_curriculum(env_id)
+        for stage in curriculum.stages:
+            env.configure_start(**stage)  # raises on a start that could touch the board or the floor
+            obs, _ = env.reset(seed=1)
+            assert np.all(np.isfinite(obs))
+        assert curriculum.stages[-1]["incline_deg"] == gym.spec(env_id).kwargs.get("incline_deg", [0.0, 180.0])

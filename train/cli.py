@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from perch_gym.results import write_json_atomic, write_text_atomic
@@ -82,6 +83,19 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     parser.add_argument("--eval-every", type=int, default=200_000, help="env steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--final-episodes", type=int, default=50, help="episodes of the card's evaluation")
+    parser.add_argument(
+        "--curriculum",
+        nargs="?",
+        const="default",
+        default=None,
+        help="stage the start (incline, distance): the id's schedule in hyperparams/curriculum.yml, "
+        "or a YAML file of the same format",
+    )
+    parser.add_argument(
+        "--init-from",
+        default=None,
+        help="start from this policy's weights and normalisation (a shipped name or an SB3 zip)",
+    )
     return parser
 
 
@@ -107,6 +121,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     from perch_gym.sb3 import make_vec_env
     from perch_gym.train.evaluate import evaluate
+    from perch_gym.train.curriculum import CurriculumCallback
     from perch_gym.train.progress import ProgressCallback, WallClockLog
 
     out = Path(args.out)
@@ -114,14 +129,18 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     if args.resume and run_file.is_file():
         saved = json.loads(run_file.read_text())
         extend_to = args.timesteps  # --timesteps on resume moves the goal (at or below done: finish now)
-        run_keys = ("algo", "env", "env_kwargs", "seed", "n_envs", "timesteps", "hyperparams_file")
+        run_keys = (
+            "algo", "env", "env_kwargs", "seed", "n_envs", "timesteps", "hyperparams_file", "curriculum", "init_from"
+        )
         cadence = ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes")
         for key in run_keys + cadence:
-            setattr(args, key, saved["args"][key])
+            setattr(args, key, saved["args"].get(key))
         if extend_to is not None:
             args.timesteps = int(extend_to)
         hyperparams, elapsed_before = saved["hyperparams"], saved["wall_clock_s"]
+        stage = int(saved.get("curriculum_stage", 0))
     else:
+        stage = 0
         if isinstance(args.env_kwargs, str) or args.env_kwargs is None:
             args.env_kwargs = {**default_env_kwargs(args.env), **json.loads(args.env_kwargs or "{}")}
         args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml")
@@ -131,6 +150,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         elapsed_before = 0.0
     algo_cls = getattr(sb3, args.algo.upper())
 
+    curriculum = _curriculum(args.curriculum, args.env)
+    init = init_source(args.init_from) if args.init_from else None
     venv = VecMonitor(make_vec_env(args.env, n_envs=args.n_envs, seed=args.seed, **args.env_kwargs))
     eval_venv = VecMonitor(
         make_vec_env(args.env, n_envs=min(args.n_envs, 8), seed=args.seed + 10_000, **args.env_kwargs)
@@ -140,6 +161,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     if normalize:
         if checkpoint and checkpoint[1]:
             venv = VecNormalize.load(str(checkpoint[1]), venv)
+        elif init and init["normalisation"]:
+            venv = VecNormalize.load(str(init["normalisation"]), venv)
+            _adaptable(venv)
         else:
             venv = VecNormalize(venv, gamma=float(hyperparams.get("gamma", 0.99)))
         eval_venv = VecNormalize(eval_venv, training=False, norm_reward=False)
@@ -148,12 +172,26 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     else:
         kwargs = algorithm_kwargs(args.algo, hyperparams, venv.action_space.shape[0])
         model = algo_cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", **kwargs)
+        if init:
+            model.set_parameters(str(init["zip"]), exact_match=True, device="cpu")
 
     clock = WallClockLog(out / "progress.csv", elapsed_before)
     state = {"args": _jsonable(vars(args)), "hyperparams": hyperparams}
+    staging = (
+        CurriculumCallback(curriculum, out / "curriculum.csv", stage=stage, elapsed_before=elapsed_before)
+        if curriculum
+        else None
+    )
 
     def save_state() -> None:
-        write_json_atomic(run_file, {**state, "wall_clock_s": clock.elapsed(), "steps": model.num_timesteps})
+        extra = (
+            {"curriculum_stage": staging.stage, "curriculum_success_rate": staging.success_rate}
+            if staging
+            else {}
+        )
+        write_json_atomic(
+            run_file, {**state, **extra, "wall_clock_s": clock.elapsed(), "steps": model.num_timesteps}
+        )
 
     save_state()
     per_env = max(1, args.n_envs)
@@ -179,6 +217,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 args.timesteps, on_step=save_state, every=max(1, args.checkpoint_every // per_env)
             ),
         ]
+        + ([staging] if staging else [])
     )
     remaining = max(0, args.timesteps - model.num_timesteps)
     model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not checkpoint)
@@ -203,6 +242,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "wall_clock_s": round(wall, 1),
         "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1),
         "seed": args.seed,
+        "curriculum": (
+            {"schedule": args.curriculum, "stages": list(curriculum.stages), "promote_at": curriculum.promote_at,
+             "window": curriculum.window, "reached_stage": staging.stage}
+            if curriculum
+            else None
+        ),
+        "init_from": init["card"] if init else None,
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
@@ -213,6 +259,50 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     write_json_atomic(out / "model.json", card)
     write_text_atomic(out / "model.md", _card_markdown(card))
     return card
+
+
+def init_source(name_or_path: str) -> dict[str, Any]:
+    """The zip, normalisation file and card summary of a policy to start from (``--init-from``)."""
+    from perch_gym.policies import policy_files
+
+    path = policy_files(name_or_path)
+    stats = path.with_suffix(".vecnormalize.pkl")
+    card_path = path.with_suffix(".json")
+    card = json.loads(card_path.read_text()) if card_path.is_file() else {}
+    summary = {
+        "policy": str(name_or_path),
+        "env_id": card.get("env_id"),
+        "timesteps": card.get("timesteps"),
+        "wall_clock_s": card.get("wall_clock_s"),
+    }
+    return {"zip": path, "normalisation": stats if stats.is_file() else None, "card": summary}
+
+
+# Observation features whose variance in the source's training stayed below this
+# were constant there (the incline's sin/cos on a single-incline id).
+CONSTANT_FEATURE_VAR = 1e-6
+
+
+def _adaptable(venv: Any) -> None:
+    """Keep a warm start's observation statistics, except where the source never saw a feature move.
+
+    Such a feature (the incline on the ceiling) was normalised by a near-zero
+    variance: any change would reach the network at the clip value (10). It
+    keeps its mean, so the source's own task looks as before, and gets unit
+    variance, so a new incline enters as its raw change (sin 15 deg = 0.26).
+    """
+    venv.training = True
+    rms = venv.obs_rms
+    rms.var = np.where(rms.var < CONSTANT_FEATURE_VAR, 1.0, rms.var)
+
+
+def _curriculum(schedule: str | None, env_id: str):
+    """The Curriculum of ``--curriculum`` (None without it)."""
+    if schedule is None:
+        return None
+    from perch_gym.train.curriculum import load_curriculum
+
+    return load_curriculum(env_id, None if schedule == "default" else Path(schedule))
 
 
 def _card_markdown(card: dict[str, Any]) -> str:

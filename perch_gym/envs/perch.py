@@ -245,6 +245,34 @@ class PerchEnv(gym.Env):
                     "raise plane_offset[2] or shorten start_distance"
                 )
 
+    @property
+    def incline_range_deg(self) -> tuple[float, float]:
+        """(low, high) of the incline drawn at each reset, deg."""
+        return self._incline_range
+
+    def configure_start(
+        self, incline_deg: float | tuple[float, float] | None = None, start_distance: float | None = None
+    ) -> None:
+        """Change the incline range and the start distance of the next episodes (a curriculum's knob).
+
+        Both are checked as in the constructor (ranges and placement); on a
+        bad value nothing changes. The running episode is not touched: the new
+        start applies from the next ``reset()``. Through SB3's
+        ``VecEnv.env_method("configure_start", ...)`` it reaches every vehicle.
+        """
+        old_range, old_config = self._incline_range, self.config
+        if incline_deg is not None:
+            self._incline_range = _check_incline(incline_deg)
+        if start_distance is not None:
+            self.config = dataclasses.replace(
+                self.config, start_distance=task.check_task_value("start_distance", start_distance)
+            )
+        try:
+            self._check_placement()
+        except ValueError:
+            self._incline_range, self.config = old_range, old_config
+            raise
+
     @staticmethod
     def _make_config(**overrides: Any) -> TaskConfig:
         fields = {f.name for f in dataclasses.fields(TaskConfig)}
