@@ -37,7 +37,9 @@
   <!-- Contact counts, read inside the compiled physics loop at every physics
        step (position stage: valid right after mj_step1). padN_board: pad N on
        the board; padN_any: pad N on anything; vehicle_any: any vehicle geom
-       on anything. A pad elsewhere and a body contact follow by difference. -->
+       on anything; ductN_board: duct N (the guard's frame, whose rim lies
+       just below the pads) on the board. A pad elsewhere and a body contact
+       follow by difference. -->
   <sensor>
     <contact name="pad0_board" geom1="guard0" geom2="board" data="found"/>
     <contact name="pad1_board" geom1="guard1" geom2="board" data="found"/>
@@ -48,6 +50,10 @@
     <contact name="pad2_any" geom1="guard2" data="found"/>
     <contact name="pad3_any" geom1="guard3" data="found"/>
     <contact name="vehicle_any" body1="quadrotor" data="found"/>
+    <contact name="duct0_board" geom1="duct0" geom2="board" data="found"/>
+    <contact name="duct1_board" geom1="duct1" geom2="board" data="found"/>
+    <contact name="duct2_board" geom1="duct2" geom2="board" data="found"/>
+    <contact name="duct3_board" geom1="duct3" geom2="board" data="found"/>
     <!-- Net contact force of pad N on the board (world frame, acceleration
          stage: valid after mj_step2), for the adhesive friction model. -->
     <contact name="pad0_force" geom1="guard0" geom2="board" data="force" reduce="netforce"/>

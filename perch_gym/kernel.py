@@ -80,7 +80,7 @@ OUT_FIELDS: tuple[tuple[str, int], ...] = (
     ("pads", 4),  # 1 per pad on the board at the last physics step
     ("pad_elsewhere", 1),  # 1 if a pad touched anything but the board at any physics step
     ("body_contact", 1),  # 1 if another vehicle geom touched anything at any physics step
-    ("impact", 1),  # m/s, largest normal speed just before the pads first touched the board
+    ("impact", 1),  # m/s, largest normal speed just before the guards first touched the board
 )
 OUT_SLICES = layout(OUT_FIELDS)
 OUT_SIZE = sum(size for _, size in OUT_FIELDS)
@@ -97,7 +97,7 @@ OUT_BODY_CONTACT = OUT_SLICES["body_contact"].start
 OUT_IMPACT = OUT_SLICES["impact"].start
 
 # What the kernel carries from one control step to the next, per vehicle.
-STATUS_TOUCHING = 0  # 1 if a pad touched the board at the last physics step
+STATUS_TOUCHING = 0  # 1 if a guard (pad or duct rim) touched the board at the last physics step
 STATUS_WARNINGS = 1  # MuJoCo instability warnings counted so far (BADQACC, BADQVEL, BADQPOS)
 STATUS_SIZE = 2
 # MuJoCo warnings that mean the state can no longer be trusted.
@@ -223,12 +223,12 @@ def control_step(
         # Contacts of this step's start state, and the normal speed before
         # this step's contact forces act on it.
         normal_speed = plane_rot[0, 2] * qvel[0] + plane_rot[1, 2] * qvel[1] + plane_rot[2, 2] * qvel[2]
-        elsewhere, body = classify_contacts(sensordata, contact_adr, pads)
+        elsewhere, body, duct_on_board = classify_contacts(sensordata, contact_adr, pads)
         if elsewhere:
             out[OUT_PAD_ELSEWHERE] = 1.0
         if body:
             out[OUT_BODY_CONTACT] = 1.0
-        now_touching = pads[0] + pads[1] + pads[2] + pads[3] > 0.0
+        now_touching = duct_on_board or pads[0] + pads[1] + pads[2] + pads[3] > 0.0
         if now_touching and status[STATUS_TOUCHING] == 0.0:
             out[OUT_IMPACT] = max(out[OUT_IMPACT], normal_speed)
         status[STATUS_TOUCHING] = 1.0 if now_touching else 0.0

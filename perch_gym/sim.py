@@ -164,9 +164,11 @@ class QuadSim:
         # Contact sensors (scene.xml): pad i on the board, pad i on anything, vehicle on anything.
         contact_ids = ids(obj.mjOBJ_SENSOR, list(contact.CONTACT_SENSORS))
         self._contact_adr = int(m.sensor_adr[contact_ids[0]])
-        if not np.array_equal(m.sensor_adr[contact_ids], self._contact_adr + np.arange(9)):
+        if not np.array_equal(
+            m.sensor_adr[contact_ids], self._contact_adr + np.arange(len(contact.CONTACT_SENSORS))
+        ):
             raise RuntimeError(
-                "contact sensors must be declared in the order pad*_board, pad*_any, vehicle_any"
+                "contact sensors must be declared in the order pad*_board, pad*_any, vehicle_any, duct*_board"
             )
         force_ids = ids(obj.mjOBJ_SENSOR, list(contact.FORCE_SENSORS))
         self._force_adr = int(m.sensor_adr[force_ids[0]])
@@ -305,12 +307,12 @@ class QuadSim:
         )
         mujoco.mj_forward(self.model, d)
         pads = self._out[kernel.OUT_SLICES["pads"]]
-        elsewhere, body = contact.classify_contacts(d.sensordata, self._contact_adr, pads)
+        elsewhere, body, duct_on_board = contact.classify_contacts(d.sensordata, self._contact_adr, pads)
         self._out[kernel.OUT_PAD_ELSEWHERE], self._out[kernel.OUT_BODY_CONTACT] = (
             float(elsewhere),
             float(body),
         )
-        self._status[kernel.STATUS_TOUCHING] = float(pads.any())
+        self._status[kernel.STATUS_TOUCHING] = float(pads.any() or duct_on_board)
 
     # ------------------------------------------------------------------- step
     def step(self, action: np.ndarray, action_type: int) -> bool:

@@ -416,3 +416,55 @@ def test_stopped_rotor_has_no_proximity_gain(omega):
     assert rotor_gain(omega, 0.04, 0.04, 0.0652, 1.0, 0.1, 0.5, 5.0, 3.0, True, True) == 1.0
     assert rotor_gain(1.0, 0.04, 0.04, 0.0652, 1.0, 0.1, 0.5, 5.0, 3.0, True, True) > 1.0
     assert math.copysign(1.0, omega) in (1.0, -1.0)
+
+
+# --------------------------------------------------- ducts: the guards' frame
+def _tilted_drop(env, over_board: bool, tilt_deg: float, gap_m: float, speed: float):
+    """Upside down (pads down) and tilted about body x so that a duct rim is lowest; ``gap_m`` above."""
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    m, d = sim.model, sim.data
+    half = math.radians(180.0 + tilt_deg) / 2
+    quat = np.array([math.cos(half), math.sin(half), 0.0, 0.0])
+    centre = sim.plane_centre.copy() if over_board else np.array([2.0, 0.0, 0.0])  # floor, off the board
+    target = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "board" if over_board else "floor")
+    ducts = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"duct{i}") for i in range(4)]
+    pads = sim.pad_geom_ids
+    sim.reset(centre + np.array([0.0, 0.0, 0.3]), quat, rotor_speed=0.0)
+    distance = [mujoco.mj_geomDistance(m, d, g, target, 1.0, None) for g in ducts]
+    pad_distance = min(mujoco.mj_geomDistance(m, d, g, target, 1.0, None) for g in pads)
+    assert min(distance) < pad_distance  # a duct rim leads
+    drop = min(distance) - gap_m
+    sim.reset(centre + np.array([0.0, 0.0, 0.3 - drop]), quat, velocity=np.array([0.0, 0.0, -speed]), rotor_speed=0.0)
+
+
+def _fall(env, steps=25):
+    for _ in range(steps):
+        *_, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
+        if terminated:
+            break
+    return terminated, info
+
+
+def test_a_duct_rim_on_the_board_is_a_guard_contact_not_a_crash():
+    env = gym.make(GROUND, action_type="motors", reset_noise_scale=0.0)
+    _tilted_drop(env, over_board=True, tilt_deg=40.0, gap_m=0.005, speed=0.3)
+    terminated, info = _fall(env)
+    # Touched at about sqrt(0.3^2 + 2 g 5 mm) = 0.45 m/s: rim first, then the pads; no crash.
+    assert not terminated and not info["crashed"] and info["guard_contacts"].any()
+    assert info["impact_speed_m_s"] == pytest.approx(0.0) or info["impact_speed_m_s"] < LIMIT
+
+
+def test_a_hard_duct_first_impact_crashes_by_the_impact_rule():
+    env = gym.make(GROUND, action_type="motors", reset_noise_scale=0.0)
+    _tilted_drop(env, over_board=True, tilt_deg=40.0, gap_m=0.003, speed=2.0)
+    terminated, info = _fall(env, steps=1)
+    assert terminated and info["crashed"]
+    assert info["impact_speed_m_s"] == pytest.approx(2.0, abs=0.05)  # read at the rim's first touch
+
+
+def test_a_duct_on_anything_but_the_board_crashes():
+    env = gym.make(CEILING, action_type="motors", reset_noise_scale=0.0)
+    _tilted_drop(env, over_board=False, tilt_deg=40.0, gap_m=0.005, speed=0.3)
+    terminated, info = _fall(env)
+    assert terminated and info["crashed"] and not info["guard_contacts"].any()

@@ -78,9 +78,10 @@ class PerchEnv(gym.Env):
 
     ## Episode End
     ``terminated``: crash or a diverging simulation (``info["physics_error"]``).
-    A crash is any vehicle geom but a pad touching anything, a pad touching
+    A crash is any vehicle geom but a pad touching anything (the ducts, which
+    carry the guards, may touch the board but nothing else), a pad touching
     anything but the board, a normal speed above ``crash_impact_speed_m_s``
-    just before the pads first touch the board (``info["impact_speed_m_s"]``),
+    just before the guards first touch the board (``info["impact_speed_m_s"]``),
     or leaving the ``flight_radius_m`` ball; contacts are checked at every
     physics step. ``truncated``: after ``max_episode_seconds`` (the env's own
     limit; the ids register no ``max_episode_steps``). ``info["is_success"]``:

@@ -156,6 +156,9 @@ def is_crashed(
 ) -> bool:
     """Crash: a body contact, a pad on anything but the board, a hard first touch, or out of the ball.
 
+    A duct rim on the board is a guard contact, not a body contact
+    (:mod:`perch_gym.physics.contact`).
+
     ``height_m`` is the centre of mass above the floor; below -0.5 m (through
     the floor) counts as out.
     """
