@@ -270,14 +270,16 @@ class PerchPlanner:
         waypoints = head[:, :1] + (self._end - head[:, 0])[:, None] * frac[None, :]
         tau = _duration_inverse(np.full(pieces, self.config.initial_duration_s / pieces))
         lo, hi = self._terminal_thrust
-        terminal = [0.0, 0.0, 0.5 * self.problem.max_terminal_normal_speed_m_s, 0.5 * (lo + hi)]
+        normal = 0.5 * (self.problem.min_terminal_normal_speed_m_s + self.problem.max_terminal_normal_speed_m_s)
+        terminal = [0.0, 0.0, normal, 0.5 * (lo + hi)]
         return np.concatenate([waypoints.ravel(), tau, terminal])
 
     def bounds(self) -> list[tuple[float | None, float | None]]:
         """L-BFGS-B boxes: free waypoints and tau; boxed normal speed and thrust."""
         free = [(None, None)] * (self._n_q + self.config.num_pieces + 1)
         slide = (None, self.problem.max_terminal_slide_m_s)
-        return free + [slide, (0.0, self.problem.max_terminal_normal_speed_m_s), self._terminal_thrust]
+        normal = (self.problem.min_terminal_normal_speed_m_s, self.problem.max_terminal_normal_speed_m_s)
+        return free + [slide, normal, self._terminal_thrust]
 
     def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
         pieces, n_q = self.config.num_pieces, self._n_q

@@ -80,8 +80,11 @@ class PerchProblem:
             None (no bound). Near a wall the fastest plans swing the vehicle
             down before they throw it at the plane; this keeps them off the floor.
         max_terminal_normal_speed_m_s: the end velocity along plane +z
-            (towards the surface) is free in ``[0, this]``, m/s; the
-            following MPC step brakes it (paper Sec. II-B-2).
+            (towards the surface) is free in ``[min_terminal_normal_speed_m_s,
+            this]``, m/s; the following MPC step brakes it (paper Sec. II-B-2).
+        min_terminal_normal_speed_m_s: lower end of that range, m/s (0: the
+            plan may stop short of the plane; a reversed-thrust approach, which
+            cannot thrust toward the plane, needs to arrive still moving).
         max_terminal_slide_m_s: bound on the end velocity down the slope
             (plane +y), m/s, or None (free, like the plane-x component). The
             scripted policy bounds it: once parallel to a steep plane nothing
@@ -103,6 +106,7 @@ class PerchProblem:
     clearance_m: float = 0.1
     min_height_m: float | None = None
     max_terminal_normal_speed_m_s: float = 1.0
+    min_terminal_normal_speed_m_s: float = 0.0
     max_terminal_slide_m_s: float | None = None
     mass_kg: float | None = None
     limits: PerchLimits = field(default_factory=PerchLimits)
@@ -129,6 +133,14 @@ class PerchProblem:
             raise ValueError(
                 "max_terminal_normal_speed_m_s must be in [0, 10] m/s, "
                 f"got {self.max_terminal_normal_speed_m_s!r}"
+            )
+        if not (
+            math.isfinite(self.min_terminal_normal_speed_m_s)
+            and 0.0 <= self.min_terminal_normal_speed_m_s <= self.max_terminal_normal_speed_m_s
+        ):
+            raise ValueError(
+                "min_terminal_normal_speed_m_s must be in [0, max_terminal_normal_speed_m_s="
+                f"{self.max_terminal_normal_speed_m_s}] m/s, got {self.min_terminal_normal_speed_m_s!r}"
             )
         if self.min_height_m is not None and not math.isfinite(self.min_height_m):
             raise ValueError(f"min_height_m must be None or finite, got {self.min_height_m!r}")

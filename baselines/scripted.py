@@ -47,6 +47,7 @@ from perch_gym.frames import plane_rotation, up_in_plane_from
 from perch_gym.params import GRAVITY
 from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
 
+INCLINE_DECIMALS = 4  # deg: the incline read from the observation, to 1e-4 deg
 PHASES = ("flip", "settle", "trajectory", "brake", "mpc", "throttle")
 _POS, _VEL, _ROT = OBS_SLICES["position"], OBS_SLICES["velocity"], OBS_SLICES["rotation"]
 _RATES, _PADS, _INCLINE = OBS_SLICES["body_rates"], OBS_SLICES["guard_contacts"], OBS_SLICES["incline"]
@@ -72,6 +73,15 @@ class ScriptedConfig:
             (``cos(a) = 0``) the whole thrust presses and a slide of
             ``slide_at_wall`` is stopped. (Chosen over sweeps at 45, 90 and 135 deg.)
         terminal_normal_speed_m_s: bound on its end speed toward the plane, m/s.
+        reversed_standoff_m, reversed_min_normal_speed_m_s: the same end point
+            and a floor on the end speed toward the plane for reversed-thrust
+            trajectories (above ``REVERSED_TRAJECTORY_ABOVE_DEG``). Reversed
+            thrust pushes away from the plane, so only gravity's small pull
+            (``-g cos(a)``) brings a stopped vehicle in, while its slide down the
+            slope grows at ``g sin(a)``: at 120 deg a plan that stops 15 cm
+            short arrived sliding off the board. Ending 3 cm short at
+            0.4 m/s or more makes the touch follow within about 0.1 s
+            (measured at 120 deg: 4/4 against 0/4 and 1/4 without each change).
         max_drop_m: the trajectory stays above its start height less this,
             m (or above the end point, where that is lower).
         mpc: the perching MPC's settings.
@@ -107,6 +117,8 @@ class ScriptedConfig:
     slide_lead_s: float = 0.6
     max_drop_m: float = 0.4
     terminal_normal_speed_m_s: float = 0.6
+    reversed_standoff_m: float = 0.03
+    reversed_min_normal_speed_m_s: float = 0.4
     attitude_lead_s: float = 0.06
     mpc: MpcConfig = field(default_factory=MpcConfig)
     throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
@@ -177,7 +189,10 @@ class ScriptedPerchPolicy:
 
     def _begin(self, obs: np.ndarray) -> None:
         sin_a, cos_a = (float(v) for v in obs[_INCLINE])
-        self.incline_deg = min(max(math.degrees(math.atan2(sin_a, cos_a)), 0.0), 180.0)
+        # Rounded: the observation's float32 sin/cos put 60 deg at 59.9999996 and 120 at
+        # 120.0000004, on the wrong side of the paper's case boundaries.
+        incline = round(math.degrees(math.atan2(sin_a, cos_a)), INCLINE_DECIMALS)
+        self.incline_deg = min(max(incline, 0.0), 180.0)
         self.up = up_in_plane_from(sin_a, cos_a)
         self.rotation = plane_rotation(self.incline_deg)  # plan frame (world, yaw 0) from plane
         self.hover_fraction = min(max(hover_fraction_from_rotors(obs), 0.05), 0.95)
@@ -222,17 +237,20 @@ class ScriptedPerchPolicy:
         p = self.rotation @ np.asarray(obs[_POS], dtype=np.float64)
         v = self.rotation @ np.asarray(obs[_VEL], dtype=np.float64)
         limits = replace(self.config.limits, max_thrust_m_s2=0.85 * self.max_specific)
-        standoff = self.config.standoff_m + self.pad_height_m
+        reversed_plan = self.trajectory_sign < 0
+        gap = self.config.reversed_standoff_m if reversed_plan else self.config.standoff_m
+        standoff = gap + self.pad_height_m
         end_height = float((self.rotation @ np.array([0.0, 0.0, -standoff]))[2])
         problem = PerchProblem(
             min_height_m=min(float(p[2]) - self.config.max_drop_m, end_height - 0.1),
             incline_deg=self.incline_deg,
-            start_distance_m=max(float(-obs[_POS][2]), self.config.standoff_m + 0.05),
+            start_distance_m=max(float(-obs[_POS][2]), gap + 0.05),
             standoff_m=standoff,
             # The path keeps the pads at least half the standoff off the surface.
-            clearance_m=self.pad_height_m + 0.5 * self.config.standoff_m,
+            clearance_m=self.pad_height_m + 0.5 * gap,
             max_terminal_slide_m_s=self._slide_bound(),
             max_terminal_normal_speed_m_s=self.config.terminal_normal_speed_m_s,
+            min_terminal_normal_speed_m_s=self.config.reversed_min_normal_speed_m_s if reversed_plan else 0.0,
             limits=limits,
             mass_kg=1.0,  # unused: the thrust limit is given in m/s^2
         )

@@ -151,3 +151,18 @@ def test_warm_start_from_perturbed_start_converges_fast(paper_plans: dict) -> No
     _assert_within_limits_on_dense_grid(warm)
     assert warm.cost == pytest.approx(cold.cost, rel=2e-2)
     np.testing.assert_allclose(warm.sample(0.0).p, start, atol=1e-12)
+
+
+def test_terminal_normal_speed_floor_is_met_by_a_reversed_plan() -> None:
+    # The scripted pipeline's reversed-thrust approach at 120 deg: end still moving toward the plane.
+    problem = PerchProblem(
+        incline_deg=120.0,
+        mass_kg=MASS_KG,
+        standoff_m=0.07,
+        clearance_m=0.055,
+        min_terminal_normal_speed_m_s=0.4,
+        max_terminal_normal_speed_m_s=0.6,
+    )
+    plan = PerchPlanner(problem).plan()
+    normal_speed = float(plan.sample(plan.duration).v @ problem.rotation[:, 2])
+    assert 0.4 - 1e-6 <= normal_speed <= 0.6 + 1e-6

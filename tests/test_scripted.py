@@ -58,6 +58,19 @@ def test_case_a_wall_perches_and_holds_by_friction():
     assert info["power_w"] < info["hover_power_w"]
 
 
+def test_case_a_past_the_vertical_flies_the_reversed_approach_into_the_board():
+    # 120 deg (randomised): the reversed-thrust plan ends 3 cm short, still moving in at >= 0.4 m/s.
+    env = gym.make("perch_gym/Perch-v0", incline_deg=120.0, randomize=True)
+    policy = ScriptedPerchPolicy(env)
+    info = fly(env, policy, seed=3)
+    assert info["is_success"] and not info["crashed"]
+    assert policy.trajectory_sign == -1 and policy.problem_case == "a"
+    assert sequence([r["phase"] for r in policy.diagnostics])[:3] == ["flip", "settle", "trajectory"]
+    end = policy.plan.sample(policy.plan.duration)
+    normal = float(end.v @ (policy.rotation @ np.array([0.0, 0.0, 1.0])))
+    assert normal >= policy.config.reversed_min_normal_speed_m_s - 1e-6
+
+
 def test_case_c_ground_flips_lands_on_the_guards_and_stops_the_rotors():
     env = gym.make("perch_gym/PerchGround-v0", randomize=True)
     policy = ScriptedPerchPolicy(env)
