@@ -47,6 +47,9 @@ from perch_gym.frames import plane_rotation, up_in_plane_from
 from perch_gym.params import GRAVITY
 from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
 
+# The planner's cost per second of plan (PlannerConfig.time_weight, default 200):
+# at 200 the tilt to 45 deg took 2.07-2.39 s, at 800 1.67-1.91 s (the paper: < 2 s).
+PLAN_TIME_WEIGHT = 800.0
 INCLINE_DECIMALS = 4  # deg: the incline read from the observation, to 1e-4 deg
 PHASES = ("flip", "settle", "trajectory", "brake", "mpc", "throttle")
 _POS, _VEL, _ROT = OBS_SLICES["position"], OBS_SLICES["velocity"], OBS_SLICES["rotation"]
@@ -60,7 +63,8 @@ class ScriptedConfig:
 
     Attributes:
         limits: the trajectory's kinematic limits.
-        planner: the MINCO optimiser's settings.
+        planner: the MINCO optimiser's settings (a time weight of
+            :data:`PLAN_TIME_WEIGHT`, faster plans than the planner's default).
         standoff_m: the trajectory ends this far (pads to plane) from the surface, m.
         slide_at_wall_m_s, slide_lead_s: the trajectory's end velocity down
             the slope is at most ``slide_at_wall - slide_lead g sin(a) |cos(a)|``
@@ -82,8 +86,12 @@ class ScriptedConfig:
             short arrived sliding off the board. Ending 3 cm short at
             0.4 m/s or more makes the touch follow within about 0.1 s
             (measured at 120 deg: 4/4 against 0/4 and 1/4 without each change).
-        max_drop_m: the trajectory stays above its start height less this,
-            m (or above the end point, where that is lower).
+        max_drop_m, reversed_max_drop_m: the trajectory stays above its
+            start height less this, m (or above the end point, where that is
+            lower); the second for reversed-thrust plans, which start lower
+            (the flip loses height) and swing down before they come in: at
+            135 deg on the nominal, low board a 0.4 m drop put the pads on the floor
+            (0.3 m: 6/8 at 120 deg against 2/4 at 0.2 m).
         mpc: the perching MPC's settings.
         throttle: the throttle search's settings.
         flip_lead_rad: during the flip, the attitude target leads body +z by
@@ -111,11 +119,12 @@ class ScriptedConfig:
     """
 
     limits: PerchLimits = field(default_factory=PerchLimits)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(time_weight=PLAN_TIME_WEIGHT))
     standoff_m: float = 0.15
     slide_at_wall_m_s: float = 0.5
     slide_lead_s: float = 0.6
     max_drop_m: float = 0.4
+    reversed_max_drop_m: float = 0.3
     terminal_normal_speed_m_s: float = 0.6
     reversed_standoff_m: float = 0.03
     reversed_min_normal_speed_m_s: float = 0.4
@@ -239,10 +248,11 @@ class ScriptedPerchPolicy:
         limits = replace(self.config.limits, max_thrust_m_s2=0.85 * self.max_specific)
         reversed_plan = self.trajectory_sign < 0
         gap = self.config.reversed_standoff_m if reversed_plan else self.config.standoff_m
+        drop = self.config.reversed_max_drop_m if reversed_plan else self.config.max_drop_m
         standoff = gap + self.pad_height_m
         end_height = float((self.rotation @ np.array([0.0, 0.0, -standoff]))[2])
         problem = PerchProblem(
-            min_height_m=min(float(p[2]) - self.config.max_drop_m, end_height - 0.1),
+            min_height_m=min(float(p[2]) - drop, end_height - 0.1),
             incline_deg=self.incline_deg,
             start_distance_m=max(float(-obs[_POS][2]), gap + 0.05),
             standoff_m=standoff,

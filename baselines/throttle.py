@@ -58,6 +58,8 @@ class ThrottleConfig:
     slip_m: float = 0.008
     min_pads: int = 4
     rotors_off_throttle: float = 0.06
+    reapproach_speed_m_s: float = 0.3
+    reapproach_gain: float = 0.5
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -70,6 +72,8 @@ class ThrottleConfig:
             ("margin", 0.0, 0.5),
             ("slip_m", 1e-4, 0.5),
             ("rotors_off_throttle", 0.0, 0.5),
+            ("reapproach_speed_m_s", 0.0, 1.5),
+            ("reapproach_gain", 0.0, 10.0),
         ):
             check_number(name, getattr(self, name), lo, hi)
         if self.min_pads not in (1, 2, 3, 4):
@@ -128,6 +132,10 @@ class ThrottleController:
         self._phase_time += self.dt
         if self.phase in ("push", "recover"):
             self.throttle = self.push_throttle
+            if pads_on == 0:  # bounced off: come back gently, not at full push
+                approach = float(np.asarray(velocity)[2])  # plane +z: toward the plane
+                wanted = self.hover_throttle + c.reapproach_gain * (c.reapproach_speed_m_s - approach)
+                self.throttle = min(max(wanted, 0.0), self.push_throttle)
             still = float(np.linalg.norm(velocity)) < c.still_speed_m_s and pads_on >= c.min_pads
             self._still_time = self._still_time + self.dt if still else 0.0
             if self._still_time >= c.still_seconds or self._phase_time >= c.max_push_seconds:

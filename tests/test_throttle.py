@@ -94,3 +94,14 @@ def test_bad_settings_name_the_parameter():
         ThrottleController(1.5, DT)
     with pytest.raises(ValueError, match="margin"):
         ThrottleConfig(margin=-0.1)
+
+
+def test_a_bounce_during_the_push_comes_back_gently():
+    c = ThrottleController(HOVER, DT)
+    away = c.step(STILL, np.array([0.0, 0.0, -0.2]), 0)  # no pad on, moving off the plane
+    at_speed = c.step(STILL, np.array([0.0, 0.0, 0.3]), 0)  # coming back at the re-approach speed
+    fast = c.step(STILL, np.array([0.0, 0.0, 0.8]), 0)
+    gain = c.config.reapproach_gain
+    assert away == pytest.approx(HOVER + gain * 0.5) and at_speed == pytest.approx(HOVER)
+    assert fast == pytest.approx(HOVER - gain * 0.5)
+    assert c.phase == "push" and c.step(STILL, STILL, 2) == pytest.approx(0.95)  # touching again: full push
