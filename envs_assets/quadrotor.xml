@@ -15,7 +15,9 @@
         <geom contype="0" conaffinity="0" group="2" density="0"/>
       </default>
       <default class="collision">
-        <geom group="3" density="0" condim="3" friction="0.5 0.005 0.0001" rgba="0.9 0.3 0.3 0.4"/>
+        <!-- Nylon ducts and the frame as stiff as the pads (a duct may rest on the board);
+             priority 1: the vehicle's solref, not the mean with the board's default 0.02 s. -->
+        <geom group="3" density="0" condim="3" friction="0.5 0.005 0.0001" solref="0.004 1" priority="1" rgba="0.9 0.3 0.3 0.4"/>
         <default class="pad">
           <!-- Rubber tape: Coulomb friction set from perch_gym.params at load;
                stiff, well-damped contact (solref time constant >= 2 timesteps). -->
