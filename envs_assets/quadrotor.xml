@@ -15,12 +15,14 @@
         <geom contype="0" conaffinity="0" group="2" density="0"/>
       </default>
       <default class="collision">
-        <!-- Nylon ducts and the frame as stiff as the pads (a duct may rest on the board);
-             priority 1: the vehicle's solref, not the mean with the board's default 0.02 s. -->
-        <geom group="3" density="0" condim="3" friction="0.5 0.005 0.0001" solref="0.004 1" priority="1" rgba="0.9 0.3 0.3 0.4"/>
+        <!-- Nylon ducts and the frame with the pads' solref (a duct may rest on the
+             board). MuJoCo averages the two geoms' solref: against the board's
+             default 0.02 s every vehicle contact gets 0.012 s. -->
+        <geom group="3" density="0" condim="3" friction="0.5 0.005 0.0001" solref="0.004 1" rgba="0.9 0.3 0.3 0.4"/>
         <default class="pad">
           <!-- Rubber tape: Coulomb friction set from perch_gym.params at load;
-               stiff, well-damped contact (solref time constant >= 2 timesteps). -->
+               well-damped contact, 0.012 s with the board (see above; a stiffer
+               one let a lightly loaded pad's contact flicker on and off). -->
           <geom type="box" size="0.012 0.012 0.003" condim="4" friction="1.0 0.005 0.0001"
                 solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.1 0.1 0.1 1"/>
         </default>
