@@ -270,7 +270,8 @@ class PerchPlanner:
         waypoints = head[:, :1] + (self._end - head[:, 0])[:, None] * frac[None, :]
         tau = _duration_inverse(np.full(pieces, self.config.initial_duration_s / pieces))
         lo, hi = self._terminal_thrust
-        normal = 0.5 * (self.problem.min_terminal_normal_speed_m_s + self.problem.max_terminal_normal_speed_m_s)
+        problem = self.problem
+        normal = 0.5 * (problem.min_terminal_normal_speed_m_s + problem.max_terminal_normal_speed_m_s)
         terminal = [0.0, 0.0, normal, 0.5 * (lo + hi)]
         return np.concatenate([waypoints.ravel(), tau, terminal])
 

@@ -435,7 +435,8 @@ def _tilted_drop(env, over_board: bool, tilt_deg: float, gap_m: float, speed: fl
     pad_distance = min(mujoco.mj_geomDistance(m, d, g, target, 1.0, None) for g in pads)
     assert min(distance) < pad_distance  # a duct rim leads
     drop = min(distance) - gap_m
-    sim.reset(centre + np.array([0.0, 0.0, 0.3 - drop]), quat, velocity=np.array([0.0, 0.0, -speed]), rotor_speed=0.0)
+    start = centre + np.array([0.0, 0.0, 0.3 - drop])
+    sim.reset(start, quat, velocity=np.array([0.0, 0.0, -speed]), rotor_speed=0.0)
 
 
 def _fall(env, steps=25):

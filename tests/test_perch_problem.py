@@ -43,6 +43,7 @@ def test_problem_geometry_and_cases() -> None:
 
 def test_terminal_normal_speed_floor_must_lie_below_its_bound() -> None:
     with pytest.raises(ValueError, match="min_terminal_normal_speed_m_s"):
-        PerchProblem(incline_deg=120.0, mass_kg=MASS_KG, min_terminal_normal_speed_m_s=1.2)  # above the default bound 1.0
+        # 1.2 m/s: above the default bound of 1.0 m/s.
+        PerchProblem(incline_deg=120.0, mass_kg=MASS_KG, min_terminal_normal_speed_m_s=1.2)
     with pytest.raises(ValueError, match="min_terminal_normal_speed_m_s"):
         PerchProblem(incline_deg=120.0, mass_kg=MASS_KG, min_terminal_normal_speed_m_s=-0.1)

@@ -155,7 +155,10 @@ def test_curriculum_promotes_on_the_training_success_rate(tmp_path):
 
     model = sb3.PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu")
     model.set_logger(Logger(folder=None, output_formats=[]))
-    stages = ({"incline_deg": 0.0, "start_distance": 0.6}, {"incline_deg": [20.0, 30.0], "start_distance": 0.8})
+    stages = (
+        {"incline_deg": 0.0, "start_distance": 0.6},
+        {"incline_deg": [20.0, 30.0], "start_distance": 0.8},
+    )
     callback = CurriculumCallback(Curriculum(stages, promote_at=0.5, window=4), tmp_path / "curriculum.csv")
     callback.init_callback(model)
     callback.on_training_start(locals(), globals())
@@ -173,7 +176,9 @@ def test_curriculum_promotes_on_the_training_success_rate(tmp_path):
     assert callback.stage == 1 and callback.final
     assert venv.get_attr("incline_range_deg") == [(20.0, 30.0)] * 2
     obs = venv.reset()
-    distance = np.linalg.norm(venv.vector_env.envs[0].sim.data.qpos[:3] - venv.vector_env.envs[0].sim.plane_centre)
+    distance = np.linalg.norm(
+        venv.vector_env.envs[0].sim.data.qpos[:3] - venv.vector_env.envs[0].sim.plane_centre
+    )
     assert abs(distance - 0.8) < 0.1 and np.all(np.isfinite(obs))
     incline = venv.get_attr("sim")[0].incline_deg
     assert 20.0 <= incline <= 30.0
@@ -201,7 +206,8 @@ def test_warm_start_and_curriculum_from_the_cli(tmp_path):
         [
             "--out", str(tmp_path / "warm"), "--hyperparams", str(small_hyperparams(tmp_path, "ppo")),
             "--init-from", str(src_zip), "--curriculum",
-            "--checkpoint-every", "256", "--eval-every", "512", "--eval-episodes", "2", "--final-episodes", "2",
+            "--checkpoint-every", "256", "--eval-every", "512",
+            "--eval-episodes", "2", "--final-episodes", "2",
             *SMALL["ppo"],
         ]
     )  # fmt: skip
@@ -218,8 +224,12 @@ def test_warm_start_and_curriculum_from_the_cli(tmp_path):
     def fresh():
         from perch_gym.sb3 import make_vec_env
 
-        venv = make_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=3, num_threads=1, action_type="attitude")
-        return torch.cat([p.flatten() for p in sb3.PPO("MlpPolicy", venv, seed=3, device="cpu").policy.parameters()])
+        venv = make_vec_env(
+            "perch_gym/PerchCeiling-v0", n_envs=2, seed=3, num_threads=1, action_type="attitude"
+        )
+        return torch.cat(
+            [p.flatten() for p in sb3.PPO("MlpPolicy", venv, seed=3, device="cpu").policy.parameters()]
+        )
 
     src, warmed = weights(src_zip), weights(tmp_path / "warm" / "model.zip")
     # 1024 steps of PPO move the copied weights a little; a fresh start is far from them.
@@ -236,4 +246,6 @@ def test_every_shipped_curriculum_stage_is_a_valid_start():
             env.configure_start(**stage)  # raises on a start that could touch the board or the floor
             obs, _ = env.reset(seed=1)
             assert np.all(np.isfinite(obs))
-        assert curriculum.stages[-1]["incline_deg"] == gym.spec(env_id).kwargs.get("incline_deg", [0.0, 180.0])
+        assert curriculum.stages[-1]["incline_deg"] == gym.spec(env_id).kwargs.get(
+            "incline_deg", [0.0, 180.0]
+        )

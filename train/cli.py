@@ -120,8 +120,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from perch_gym.sb3 import make_vec_env
-    from perch_gym.train.evaluate import evaluate
     from perch_gym.train.curriculum import CurriculumCallback
+    from perch_gym.train.evaluate import evaluate
     from perch_gym.train.progress import ProgressCallback, WallClockLog
 
     out = Path(args.out)
@@ -130,7 +130,15 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         saved = json.loads(run_file.read_text())
         extend_to = args.timesteps  # --timesteps on resume moves the goal (at or below done: finish now)
         run_keys = (
-            "algo", "env", "env_kwargs", "seed", "n_envs", "timesteps", "hyperparams_file", "curriculum", "init_from"
+            "algo",
+            "env",
+            "env_kwargs",
+            "seed",
+            "n_envs",
+            "timesteps",
+            "hyperparams_file",
+            "curriculum",
+            "init_from",
         )
         cadence = ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes")
         for key in run_keys + cadence:
@@ -243,8 +251,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1),
         "seed": args.seed,
         "curriculum": (
-            {"schedule": args.curriculum, "stages": list(curriculum.stages), "promote_at": curriculum.promote_at,
-             "window": curriculum.window, "reached_stage": staging.stage}
+            {
+                "schedule": args.curriculum,
+                "stages": list(curriculum.stages),
+                "promote_at": curriculum.promote_at,
+                "window": curriculum.window,
+                "reached_stage": staging.stage,
+            }
             if curriculum
             else None
         ),

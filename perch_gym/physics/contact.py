@@ -66,7 +66,7 @@ class ContactState:
 def classify_contacts(
     sensordata: np.ndarray, contact_adr: int, pads_out: np.ndarray
 ) -> tuple[bool, bool, bool]:
-    """Pads on the board (1/0 into ``pads_out``); return (a pad elsewhere, a body contact, a duct on the board)."""
+    """Pads on the board (1/0 into ``pads_out``); return (pad elsewhere, body contact, duct on the board)."""
     on_any = 0.0
     elsewhere = False
     for i in range(4):
