@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +47,15 @@ def write_text_atomic(path: Path | str, text: str) -> Path:
 def write_json_atomic(path: Path | str, data: dict[str, Any]) -> Path:
     """Write ``data`` as indented JSON (numpy values converted), atomically."""
     return write_text_atomic(path, json.dumps(_to_builtin(data), indent=2) + "\n")
+
+
+def write_csv_atomic(path: Path | str, columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> Path:
+    """Write a header and rows as CSV, atomically (the whole file each time)."""
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(columns)
+    writer.writerows(rows)
+    return write_text_atomic(path, text.getvalue())
 
 
 def markdown_table(headers: list[str], rows: list[list[Any]]) -> str:

@@ -159,7 +159,8 @@ def test_curriculum_promotes_on_the_training_success_rate(tmp_path):
         {"incline_deg": 0.0, "start_distance": 0.6},
         {"incline_deg": [20.0, 30.0], "start_distance": 0.8},
     )
-    callback = CurriculumCallback(Curriculum(stages, promote_at=0.5, window=4), tmp_path / "curriculum.csv")
+    curriculum = Curriculum(stages, promote_at=0.5, window=4)
+    callback = CurriculumCallback(curriculum, tmp_path / "curriculum.csv", clock=lambda: 0.0)
     callback.init_callback(model)
     callback.on_training_start(locals(), globals())
     assert venv.get_attr("incline_range_deg") == [(0.0, 0.0)] * 2

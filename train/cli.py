@@ -186,7 +186,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     clock = WallClockLog(out / "progress.csv", elapsed_before)
     state = {"args": _jsonable(vars(args)), "hyperparams": hyperparams}
     staging = (
-        CurriculumCallback(curriculum, out / "curriculum.csv", stage=stage, elapsed_before=elapsed_before)
+        CurriculumCallback(curriculum, out / "curriculum.csv", clock.elapsed, stage=stage)
         if curriculum
         else None
     )

@@ -11,9 +11,8 @@ task's. The schedules for each id are in ``hyperparams/curriculum.yml``.
 from __future__ import annotations
 
 import csv
-import io
-import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,7 @@ import numpy as np
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.results import write_text_atomic
+from perch_gym.results import write_csv_atomic
 from perch_gym.validation import check_number
 
 CURRICULUM_FILE = Path(__file__).resolve().parent / "hyperparams" / "curriculum.yml"
@@ -78,12 +77,13 @@ def load_curriculum(env_id: str, path: Path | None = None) -> Curriculum:
 class CurriculumCallback(BaseCallback):
     """Stage the training vehicles' start; promote on the training episodes' success rate.
 
-    Each promotion is appended to ``log_path`` (a CSV, rewritten atomically),
-    and ``stage`` is what a resumed run starts from.
+    Each promotion is appended to ``log_path`` (a CSV, rewritten atomically)
+    with the run's wall-clock from ``clock`` (seconds, resumed parts
+    included), and ``stage`` is what a resumed run starts from.
     """
 
     def __init__(
-        self, curriculum: Curriculum, log_path: Path, stage: int = 0, elapsed_before: float = 0.0
+        self, curriculum: Curriculum, log_path: Path, clock: Callable[[], float], stage: int = 0
     ) -> None:
         super().__init__()
         self.curriculum = curriculum
@@ -91,7 +91,7 @@ class CurriculumCallback(BaseCallback):
         self.log_path = Path(log_path)
         self._results: deque[float] = deque(maxlen=curriculum.window)
         self.success_rate = float("nan")  # over the latest full window of this stage
-        self._before, self._start = float(elapsed_before), time.perf_counter()
+        self._clock = clock
         self.rows: list[list[Any]] = []
         if self.log_path.is_file():  # a resumed run keeps its history
             with self.log_path.open() as handle:
@@ -108,26 +108,22 @@ class CurriculumCallback(BaseCallback):
         self.rows.append(
             [
                 self.num_timesteps,
-                round(self._before + time.perf_counter() - self._start, 1),
+                round(self._clock(), 1),
                 self.stage,
                 stage.get("incline_deg"),
                 stage.get("start_distance"),
                 success_rate,
             ]
         )
-        text = io.StringIO()
-        writer = csv.writer(text)
-        writer.writerow(CURRICULUM_COLUMNS)
-        writer.writerows(self.rows)
-        write_text_atomic(self.log_path, text.getvalue())
+        write_csv_atomic(self.log_path, CURRICULUM_COLUMNS, self.rows)
 
     def _on_training_start(self) -> None:
         self._apply(float("nan"))
 
     def _on_step(self) -> bool:
-        for done, info in zip(self.locals["dones"], self.locals["infos"]):
-            if done:
-                self._results.append(float(info.get("is_success", False)))
+        infos = self.locals["infos"]
+        for i in np.flatnonzero(self.locals["dones"]):
+            self._results.append(float(infos[i].get("is_success", False)))
         window = self.curriculum.window
         if not self.final and len(self._results) == window:
             rate = self.success_rate = float(np.mean(self._results))

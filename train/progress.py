@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import io
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -11,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.results import write_text_atomic
+from perch_gym.results import write_csv_atomic
 
 PROGRESS_COLUMNS = ("timesteps", "wall_clock_s", "success_rate", "mean_return", "mean_length")
 
@@ -49,11 +48,7 @@ class WallClockLog(BaseCallback):
                 else float("nan"),
             ]
         )
-        text = io.StringIO()
-        writer = csv.writer(text)
-        writer.writerow(PROGRESS_COLUMNS)
-        writer.writerows(self.rows)
-        write_text_atomic(self.path, text.getvalue())
+        write_csv_atomic(self.path, PROGRESS_COLUMNS, self.rows)
         return True
 
 
