@@ -223,7 +223,10 @@ class PerchPlanner:
         self._thrust_hi2 = (margin * self._max_thrust) ** 2
         self._thrust_lo2 = (limits.min_thrust_m_s2 / margin) ** 2
         self._rate2 = (margin * limits.max_tilt_rate_rad_s) ** 2
-        self._terminal_thrust = (limits.min_thrust_m_s2 / margin**2, margin**2 * self._max_thrust)
+        terminal_min, terminal_max = limits.min_thrust_m_s2 / margin**2, margin**2 * self._max_thrust
+        if problem.max_terminal_thrust_m_s2 is not None:
+            terminal_max = max(terminal_min, min(terminal_max, problem.max_terminal_thrust_m_s2))
+        self._terminal_thrust = (terminal_min, terminal_max)
         rot = problem.rotation
         self._rotation = rot
         self._direction = problem.thrust_direction

@@ -90,6 +90,10 @@ class PerchProblem:
             scripted policy bounds it: once parallel to a steep plane nothing
             but friction stops the slide, so the trajectory should end near
             the top of its arc.
+        max_terminal_thrust_m_s2: cap on the thrust acceleration at the end, m/s^2,
+            or None (the thrust limit). A reversed-thrust plan onto a steep
+            slope otherwise ends braking its approach at nearly full reversed
+            thrust, a state the vehicle cannot hand on to the next phase.
         mass_kg: vehicle mass, kg; None = :func:`perch_gym.params.nominal_mass_kg`
             (read from the MJCF, resolved only when needed).
         limits: the :class:`PerchLimits`.
@@ -108,6 +112,7 @@ class PerchProblem:
     max_terminal_normal_speed_m_s: float = 1.0
     min_terminal_normal_speed_m_s: float = 0.0
     max_terminal_slide_m_s: float | None = None
+    max_terminal_thrust_m_s2: float | None = None
     mass_kg: float | None = None
     limits: PerchLimits = field(default_factory=PerchLimits)
     rotor: RotorParams = field(default_factory=RotorParams)
@@ -149,6 +154,14 @@ class PerchProblem:
         ):
             raise ValueError(
                 f"max_terminal_slide_m_s must be None or in [-5, 10] m/s, got {self.max_terminal_slide_m_s!r}"
+            )
+        if self.max_terminal_thrust_m_s2 is not None and not (
+            math.isfinite(self.max_terminal_thrust_m_s2)
+            and self.limits.min_thrust_m_s2 <= self.max_terminal_thrust_m_s2 <= 100.0
+        ):
+            raise ValueError(
+                "max_terminal_thrust_m_s2 must be None or in [limits.min_thrust_m_s2="
+                f"{self.limits.min_thrust_m_s2}, 100] m/s^2, got {self.max_terminal_thrust_m_s2!r}"
             )
         if self.mass_kg is not None and not (0.2 <= self.mass_kg <= 5.0):
             raise ValueError(f"mass_kg must be in [0.2, 5.0], got {self.mass_kg!r}")

@@ -13,7 +13,8 @@ like a trained model. Per episode it runs these phases:
    (:mod:`perch_gym.baselines.perch_planner`), planned once from the current
    state and tracked with its feed-forward acceleration and body rates;
 3. ``mpc``: the perching adjustment (:mod:`perch_gym.baselines.mpc`) with the
-   case's thrust sign: positive in case (b), reversed in (a) — and in (c),
+   case's thrust sign: positive in case (b), reversed in (a) (positive after
+   a reversed trajectory, see below) — and in (c),
    where the paper has no MPC: it brings the vehicle from the trajectory's
    standoff to the plane the same way;
 4. ``throttle``: from the first pad contact, the throttle search of
@@ -25,7 +26,10 @@ change nothing. The planner cannot end a positive-thrust tilt past about
 100 deg (the thrust would push the vehicle down the plane faster than the
 speed limit allows: measured infeasible at 105-120 deg); above 95 deg the
 trajectory therefore flies the reversed solution after the flip, as case (c)
-does, and case (a)'s MPC keeps its reversed thrust.
+does. Between 95 and 120 deg (case (a) after a reversed trajectory) the MPC
+then flies positive thrust: at the plane's attitude on so steep a slope
+reversed thrust can neither hold the vehicle up nor bring it in, and the
+vehicle slid off the board before it touched.
 """
 
 from __future__ import annotations
@@ -105,11 +109,31 @@ class ScriptedConfig:
             the tilt rate is below this (at most that long): a rotor reversal
             leaves no torque to stop a turn, which would carry on past the
             plane's attitude.
-        settle_seconds: reversed hover after the flip, before the plan starts, s.
+        settle_seconds, settle_tolerance_m, settle_speed_m_s, max_settle_seconds:
+            reversed hover after the flip, before the plan starts: at least
+            ``settle_seconds``, then until the vehicle is back within
+            ``settle_tolerance_m`` of the hold point and slower than
+            ``settle_speed_m_s``, at most ``max_settle_seconds`` in all. A
+            flip from a low start can leave the vehicle half a metre down
+            and still falling; a plan from there swung it into the floor
+            (at 101-120 deg, 3 of 20 starts).
         flip_climb_m: the flip holds a point this far above where it began, m
             (it loses height while the thrust is horizontal).
         reverse_in_case_a: case (a)'s MPC flies reversed thrust (the paper);
             False flies positive thrust as in case (b) (measured worse at 90 deg).
+        positive_mpc_after_reversed_trajectory: in case (a) above
+            ``REVERSED_TRAJECTORY_ABOVE_DEG`` (95-120 deg), where the
+            trajectory already flies reversed thrust, the MPC flies positive
+            thrust. At the plane's attitude on such a slope reversed thrust
+            pushes the vehicle off the plane and holds up at most
+            ``|cos(a)|`` of itself (0.26 at 105 deg), so the vehicle slid
+            down the board before it touched (0/20 at 105 deg); positive
+            thrust presses it on at once.
+        reversed_max_terminal_thrust_m_s2: cap on the thrust at the end of a
+            reversed-thrust trajectory, m/s^2 (None: the thrust limit). Free,
+            the plan onto a 105-120 deg slope ended braking its approach at
+            nearly full reversed thrust (14 m/s^2), which the vehicle could
+            not follow; it reached the MPC 20 cm out and moving away.
         level_while_pushing: during the throttle pushes, hold the plane's
             attitude instead of zero rates, so that a touch on two guards turns
             flat onto all four.
@@ -125,6 +149,7 @@ class ScriptedConfig:
     slide_lead_s: float = 0.6
     max_drop_m: float = 0.4
     reversed_max_drop_m: float = 0.3
+    reversed_max_terminal_thrust_m_s2: float | None = 4.0
     terminal_normal_speed_m_s: float = 0.6
     reversed_standoff_m: float = 0.03
     reversed_min_normal_speed_m_s: float = 0.4
@@ -134,10 +159,14 @@ class ScriptedConfig:
     flip_lead_rad: float = math.radians(60.0)
     flip_done_rad: float = math.radians(20.0)
     settle_seconds: float = 0.4
+    settle_tolerance_m: float = 0.15
+    settle_speed_m_s: float = 0.3
+    max_settle_seconds: float = 1.5
     brake_rate_rad_s: float = 1.0
     max_brake_seconds: float = 0.15
     flip_climb_m: float = 0.3
     reverse_in_case_a: bool = True
+    positive_mpc_after_reversed_trajectory: bool = True
     level_while_pushing: bool = True
     position_gain: float = 4.0
     velocity_gain: float = 3.0
@@ -217,7 +246,9 @@ class ScriptedPerchPolicy:
         self.problem_case = PerchProblem(incline_deg=self.incline_deg).case
         self.trajectory_sign = -1 if self.incline_deg > REVERSED_TRAJECTORY_ABOVE_DEG else 1
         reversed_mpc = self.problem_case == "c" or (
-            self.problem_case == "a" and self.config.reverse_in_case_a
+            self.problem_case == "a"
+            and self.config.reverse_in_case_a
+            and not (self.trajectory_sign < 0 and self.config.positive_mpc_after_reversed_trajectory)
         )
         self.mpc_sign = -1 if reversed_mpc else 1
         self.max_specific = GRAVITY / self.hover_fraction  # all rotors at full thrust, m/s^2
@@ -259,6 +290,7 @@ class ScriptedPerchPolicy:
             # The path keeps the pads at least half the standoff off the surface.
             clearance_m=self.pad_height_m + 0.5 * gap,
             max_terminal_slide_m_s=self._slide_bound(),
+            max_terminal_thrust_m_s2=self.config.reversed_max_terminal_thrust_m_s2 if reversed_plan else None,
             max_terminal_normal_speed_m_s=self.config.terminal_normal_speed_m_s,
             min_terminal_normal_speed_m_s=self.config.reversed_min_normal_speed_m_s if reversed_plan else 0.0,
             limits=limits,
@@ -271,6 +303,15 @@ class ScriptedPerchPolicy:
         self.plan_time_s = time.perf_counter() - began
         self._new_plan = True
         self._enter("trajectory")
+
+    def _settled(self, p: np.ndarray, v: np.ndarray) -> bool:
+        """Whether the reversed hover after the flip may give way to the plan."""
+        waited = self.time_s - self.phase_start_s
+        back = (
+            float(np.linalg.norm(self.hold_point - p)) < self.config.settle_tolerance_m
+            and float(np.linalg.norm(v)) < self.config.settle_speed_m_s
+        )
+        return waited >= self.config.settle_seconds and (back or waited >= self.config.max_settle_seconds)
 
     def _slide_bound(self) -> float:
         alpha = math.radians(self.incline_deg)
@@ -319,7 +360,7 @@ class ScriptedPerchPolicy:
             action = self._flip(p, v, rot)
         elif self.phase == "settle":
             action = self.cascade.track(p, v, rot, self.up, self.hold_point, sign=-1)
-            if self.time_s - self.phase_start_s >= self.config.settle_seconds:
+            if self._settled(p, v):
                 self._plan(obs)
         elif self.phase == "trajectory":
             t = self.time_s - self.phase_start_s

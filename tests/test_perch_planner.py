@@ -166,3 +166,20 @@ def test_terminal_normal_speed_floor_is_met_by_a_reversed_plan() -> None:
     plan = PerchPlanner(problem).plan()
     normal_speed = float(plan.sample(plan.duration).v @ problem.rotation[:, 2])
     assert 0.4 - 1e-6 <= normal_speed <= 0.6 + 1e-6
+
+
+def test_terminal_thrust_cap_is_met_by_a_reversed_plan_onto_a_steep_slope() -> None:
+    # 112 deg: uncapped, this reversed plan ends braking its approach at 5 m/s^2 of reversed thrust.
+    kwargs = dict(
+        incline_deg=112.0,
+        mass_kg=MASS_KG,
+        standoff_m=0.07,
+        clearance_m=0.055,
+        min_terminal_normal_speed_m_s=0.4,
+        max_terminal_normal_speed_m_s=0.6,
+    )
+    free = PerchPlanner(PerchProblem(**kwargs)).plan()
+    capped = PerchPlanner(PerchProblem(max_terminal_thrust_m_s2=3.0, **kwargs)).plan()
+    assert abs(free.sample(free.duration).thrust) > 4.5
+    assert abs(capped.sample(capped.duration).thrust) <= 3.0 + 1e-6
+    _assert_within_limits_on_dense_grid(capped)

@@ -47,3 +47,15 @@ def test_terminal_normal_speed_floor_must_lie_below_its_bound() -> None:
         PerchProblem(incline_deg=120.0, mass_kg=MASS_KG, min_terminal_normal_speed_m_s=1.2)
     with pytest.raises(ValueError, match="min_terminal_normal_speed_m_s"):
         PerchProblem(incline_deg=120.0, mass_kg=MASS_KG, min_terminal_normal_speed_m_s=-0.1)
+
+
+def test_terminal_thrust_cap_must_lie_between_the_thrust_floor_and_100() -> None:
+    for bad in (1.0, 120.0, float("nan")):  # the default floor is 2 m/s^2
+        with pytest.raises(ValueError, match="max_terminal_thrust_m_s2"):
+            PerchProblem(incline_deg=112.0, mass_kg=MASS_KG, max_terminal_thrust_m_s2=bad)
+    assert (
+        PerchProblem(
+            incline_deg=112.0, mass_kg=MASS_KG, max_terminal_thrust_m_s2=4.0
+        ).max_terminal_thrust_m_s2
+        == 4.0
+    )

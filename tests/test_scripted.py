@@ -58,17 +58,24 @@ def test_case_a_wall_perches_and_holds_by_friction():
     assert info["power_w"] < info["hover_power_w"]
 
 
-def test_case_a_past_the_vertical_flies_the_reversed_approach_into_the_board():
-    # 120 deg (randomised): the reversed-thrust plan ends 3 cm short, still moving in at >= 0.4 m/s.
-    env = gym.make("perch_gym/Perch-v0", incline_deg=120.0, randomize=True)
+def test_case_a_past_the_vertical_flies_reversed_then_presses_in_with_positive_thrust():
+    # 112 deg (randomised): the reversed-thrust plan ends 3 cm short, still moving in at >= 0.4 m/s
+    # and at no more than the capped reversed thrust; the MPC then flies positive thrust.
+    env = gym.make("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
     policy = ScriptedPerchPolicy(env)
+    config = policy.config
     info = fly(env, policy, seed=3)
     assert info["is_success"] and not info["crashed"]
-    assert policy.trajectory_sign == -1 and policy.problem_case == "a"
-    assert sequence([r["phase"] for r in policy.diagnostics])[:3] == ["flip", "settle", "trajectory"]
+    assert policy.trajectory_sign == -1 and policy.problem_case == "a" and policy.mpc.sign == 1
+    phases = [r["phase"] for r in policy.diagnostics]
+    assert sequence(phases)[:3] == ["flip", "settle", "trajectory"]
     end = policy.plan.sample(policy.plan.duration)
     normal = float(end.v @ (policy.rotation @ np.array([0.0, 0.0, 1.0])))
-    assert normal >= policy.config.reversed_min_normal_speed_m_s - 1e-6
+    assert normal >= config.reversed_min_normal_speed_m_s - 1e-6
+    assert abs(end.thrust) <= config.reversed_max_terminal_thrust_m_s2 + 1e-6
+    # The reversed hover after the flip lasts from settle_seconds to max_settle_seconds.
+    settle = policy.dt * phases.count("settle")
+    assert config.settle_seconds <= settle <= config.max_settle_seconds + policy.dt
 
 
 def test_case_c_ground_flips_lands_on_the_guards_and_stops_the_rotors():
