@@ -7,7 +7,8 @@ controller), ``calibrate`` (fit the vehicle's estimated constants to perching
 measurements), ``perf`` (throughput, planning and MPC solve times), ``plan``
 (MINCO perching trajectories for the paper's example planes), ``scenes``
 (pictures of the ceiling, wall and ground scenes), ``train`` (SB3 training
-with checkpoints and resume), ``curves`` (learning curves of a training run).
+with checkpoints and resume), ``imitate`` (DAgger from the scripted pipeline
+into a PPO policy), ``curves`` (learning curves of a training run).
 This module only parses the arguments and calls each command's module
 (``demo``, ``calibration``, ``perf``, ``baselines.planning_report``,
 ``baselines.benchmark``, ``baselines.reproduce``, ``scenes``, ``train``), which writes its files under
@@ -114,6 +115,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     return train_main(args=args)
 
 
+def cmd_imitate(args: argparse.Namespace) -> int:
+    """Imitate the scripted pipeline (or resume)."""
+    from perch_gym.train.imitation import main as imitate_main
+
+    return imitate_main(args=args)
+
+
 def cmd_benchmark(args: argparse.Namespace) -> int:
     """Evaluate the policies at every incline and condition (exit 2 if a policy file failed)."""
     from perch_gym.baselines.benchmark import main as benchmark_main
@@ -218,6 +226,12 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser("train", help="train an SB3 policy on a perch_gym id (checkpoints, --resume)")
     _add_train_arguments(train)
     train.set_defaults(func=cmd_train)
+
+    imitate = sub.add_parser("imitate", help="DAgger from the scripted pipeline into a PPO policy (--resume)")
+    from perch_gym.train.imitation import build_parser as build_imitation_parser
+
+    build_imitation_parser(imitate)
+    imitate.set_defaults(func=cmd_imitate)
 
     curves = sub.add_parser("curves", help="plot success rate and return against steps and wall-clock")
     curves.add_argument("runs", nargs="+", help="training run folders (their progress.csv)")

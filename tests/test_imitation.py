@@ -1,0 +1,92 @@
+"""perch-gym imitate: DAgger from the scripted pipeline; the fit, the labels, resume, the saved policy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import gymnasium as gym  # noqa: E402
+
+import perch_gym  # noqa: E402, F401
+from perch_gym.baselines.scripted import ScriptedPerchPolicy  # noqa: E402
+from perch_gym.policies import load_policy  # noqa: E402
+from perch_gym.train.imitation import ImitationConfig, build_parser, fit_actor, fly_episode, imitate  # noqa: E402
+
+SHORT = {"max_episode_seconds": 1.0}  # the start of the trajectory phase on the wall
+
+
+def small_run(tmp_path, *extra):
+    return build_parser().parse_args(
+        [
+            "--env", "perch_gym/PerchWall-v0", "--env-kwargs", json.dumps(SHORT),
+            "--expert-episodes", "2", "--episodes-per-round", "1", "--final-episodes", "1",
+            "--out", str(tmp_path / "run"), *extra,
+        ]
+    )  # fmt: skip
+
+
+def test_labels_are_the_pipelines_actions_on_the_visited_states():
+    env = gym.make("perch_gym/PerchWall-v0", **SHORT)
+    expert = ScriptedPerchPolicy(env)
+    # The learner hovers in place (zero collective is no thrust): it flies its own states.
+    hover = np.zeros(4, dtype=np.float32)
+    episode = fly_episode(env, expert, seed=5, learner=lambda obs: hover, expert_share=0.0)
+    observations, labels = episode["observations"], episode["labels"]
+    assert observations.shape == (len(labels), 32) and labels.shape == (len(labels), 4)
+    # Replaying the same observations through a fresh pipeline gives the same labels.
+    replay = ScriptedPerchPolicy(env)
+    again = np.array([replay.predict(obs)[0] for obs in observations])
+    np.testing.assert_allclose(again, labels, atol=1e-6)
+    # A falling vehicle: the flown states differ from the pipeline's own episode.
+    own = fly_episode(env, ScriptedPerchPolicy(env), seed=5)
+    assert episode["crashed"] and len(own["labels"]) > len(labels)
+
+
+def test_fit_brings_the_mean_action_onto_the_labels(tmp_path):
+    import stable_baselines3 as sb3
+
+    from perch_gym.sb3 import make_vec_env
+
+    venv = make_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
+    model = sb3.PPO("MlpPolicy", venv, device="cpu", seed=0, policy_kwargs={"net_arch": [64, 64]})
+    rng = np.random.default_rng(0)
+    observations = rng.normal(size=(2000, 32)).astype(np.float32)
+    labels = np.tanh(observations[:, :4] - 0.5 * observations[:, 4:8]).astype(np.float32)
+    before = float(np.mean((model.predict(observations, deterministic=True)[0] - labels) ** 2))
+    loss = fit_actor(model, lambda o: o, observations, labels, epochs=30, batch_size=200,
+                     learning_rate=3e-3, seed=0)  # fmt: skip
+    after = float(np.mean((model.predict(observations, deterministic=True)[0] - labels) ** 2))
+    assert loss < 0.01 and after < 0.01 < 0.1 * before
+
+
+def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
+    card = imitate(small_run(tmp_path, "--rounds", "1"))
+    out = tmp_path / "run"
+    state = json.loads((out / "state.json").read_text())
+    assert state["rounds_flown"] == 1 and state["fitted"]
+    samples = state["samples"]
+    assert card["labelled_states"] == samples and card["evaluation"]["episodes"] == 1
+    assert card["env_kwargs"]["action_type"] == "rates"
+    # Resumed with a later goal, it flies only the missing round and keeps the data.
+    imitate(
+        build_parser().parse_args(["--out", str(out), "--resume", "--rounds", "2", "--final-episodes", "1"])
+    )
+    state = json.loads((out / "state.json").read_text())
+    assert state["rounds_flown"] == 2 and state["samples"] > samples
+    assert len(np.load(out / "data.npz")["labels"]) == state["samples"]
+    rows = (out / "progress.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("timesteps,wall_clock_s,success_rate") and len(rows) == 1 + 3
+    policy = load_policy(out / "model.zip")
+    action, _ = policy.predict(np.zeros((3, 32), dtype=np.float32))
+    assert action.shape == (3, 4) and np.all(np.abs(action) <= 1.0)
+
+
+def test_bad_settings_name_the_setting():
+    with pytest.raises(ValueError, match="rounds"):
+        ImitationConfig(rounds=-1)
+    with pytest.raises(ValueError, match="expert_share"):
+        ImitationConfig(expert_share=1.5)

@@ -1,0 +1,31 @@
+# PPO policies that start from DAgger imitation of the scripted pipeline (perch-gym imitate),
+# in rl-zoo3's format. `perch-gym imitate` builds the network from policy_kwargs; fine-tuning
+# with `perch-gym train --init-from RUN/model.zip --hyperparams train/hyperparams/ppo_imitation.yml
+# --env-kwargs '{"action_type": "rates"}'` must use this file too, so the networks match.
+# Wider than ppo.yml's 64 x 64: the pipeline switches between phases (trajectory, MPC,
+# throttle) on small changes of the state, and 256 x 256 fitted it where a smaller net
+# did not. A small initial action noise (std e^-2 = 0.14) keeps fine-tuning's first
+# rollouts close to the imitated policy.
+perch_gym/PerchWall-v0: &imitation
+  n_envs: 16
+  n_timesteps: !!float 4e6
+  policy: 'MlpPolicy'
+  normalize: true
+  n_steps: 1024
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 5e-5
+  ent_coef: 0.0
+  clip_range: 0.1
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-2.0)"
+
+perch_gym/PerchGround-v0:
+  <<: *imitation
+
+perch_gym/PerchCeiling-v0:
+  <<: *imitation
+
+perch_gym/Perch-v0:
+  <<: *imitation
