@@ -78,8 +78,9 @@ def policy_files(name_or_path: str | Path) -> Path:
 def load_policy(name_or_path: str | Path, device: str = "cpu", algorithm: str | None = None) -> LoadedPolicy:
     """Load a shipped policy by name, or an SB3 zip by path, with its normalisation and card.
 
-    The algorithm comes from ``algorithm``, else the card, else the file name's
-    prefix (``ppo_...``), else each of :data:`ALGORITHMS` is tried.
+    The algorithm comes from ``algorithm``, else the card (its ``sb3_class``
+    or ``algorithm``), else the file name's prefix (``ppo_...``), else each of
+    :data:`ALGORITHMS` is tried.
 
     Raises:
         FileNotFoundError: the file does not exist (the message names it).
@@ -91,7 +92,7 @@ def load_policy(name_or_path: str | Path, device: str = "cpu", algorithm: str | 
     path = policy_files(name_or_path)
     card_path = path.with_suffix(".json")
     card = json.loads(card_path.read_text()) if card_path.is_file() else None
-    algo = algorithm or (card or {}).get("algorithm") or _algorithm_in_name(path)
+    algo = algorithm or _algorithm_in_card(card) or _algorithm_in_name(path)
     classes = [getattr(sb3, a.upper()) for a in ([algo] if algo else ALGORITHMS)]
     errors = []
     for cls in classes:
@@ -115,6 +116,12 @@ def load_policy(name_or_path: str | Path, device: str = "cpu", algorithm: str | 
         with stats.open("rb") as handle:
             normalisation = pickle.load(handle)
     return LoadedPolicy(model, normalisation, card)
+
+
+def _algorithm_in_card(card: dict[str, Any] | None) -> str | None:
+    """The SB3 class a card names: ``sb3_class`` (imitation cards), else its ``algorithm``."""
+    algo = (card or {}).get("sb3_class") or (card or {}).get("algorithm")
+    return algo if algo in ALGORITHMS else None
 
 
 def _algorithm_in_name(path: Path) -> str | None:

@@ -71,6 +71,7 @@ def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
     samples = state["samples"]
     assert card["labelled_states"] == samples and card["evaluation"]["episodes"] == 1
     assert card["env_kwargs"]["action_type"] == "rates"
+    assert card["algorithm"] == "dagger" and card["sb3_class"] == "ppo"  # load_policy reads the class
     # Resumed with a later goal, it flies only the missing round and keeps the data.
     imitate(
         build_parser().parse_args(["--out", str(out), "--resume", "--rounds", "2", "--final-episodes", "1"])
@@ -78,6 +79,7 @@ def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
     state = json.loads((out / "state.json").read_text())
     assert state["rounds_flown"] == 2 and state["samples"] > samples
     assert len(np.load(out / "data.npz")["labels"]) == state["samples"]
+    assert sorted(p.name for p in (out / "rounds").glob("*.zip")) == ["round_1.zip", "round_2.zip"]
     rows = (out / "progress.csv").read_text().strip().splitlines()
     assert rows[0].startswith("timesteps,wall_clock_s,success_rate") and len(rows) == 1 + 3
     policy = load_policy(out / "model.zip")

@@ -250,3 +250,46 @@ def test_every_shipped_curriculum_stage_is_a_valid_start():
         assert curriculum.stages[-1]["incline_deg"] == gym.spec(env_id).kwargs.get(
             "incline_deg", [0.0, 180.0]
         )
+
+
+def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tmp_path):
+    import pickle
+
+    import stable_baselines3 as sb3
+    import torch
+
+    train(run_args(tmp_path, "ppo"))
+    src_zip = tmp_path / "ppo" / "model.zip"
+    tuned = build_parser().parse_args(
+        [
+            "--out", str(tmp_path / "tuned"), "--hyperparams", str(small_hyperparams(tmp_path, "ppo")),
+            "--init-from", str(src_zip), "--freeze-normalisation", "--critic-warmup", "100000",
+            "--checkpoint-every", "256", "--eval-every", "512",
+            "--eval-episodes", "2", "--final-episodes", "2",
+            *SMALL["ppo"],
+        ]
+    )  # fmt: skip
+    train(tuned)
+    before = sb3.PPO.load(src_zip, device="cpu").policy
+    after = sb3.PPO.load(tmp_path / "tuned" / "model.zip", device="cpu").policy
+
+    def flat(policy, part):
+        return torch.cat([p.flatten() for p in part(policy).parameters()])
+
+    actor = lambda p: torch.nn.ModuleList([p.mlp_extractor.policy_net, p.action_net])  # noqa: E731
+    critic = lambda p: torch.nn.ModuleList([p.mlp_extractor.value_net, p.value_net])  # noqa: E731
+    assert torch.equal(flat(before, actor), flat(after, actor)) and torch.equal(before.log_std, after.log_std)
+    assert not torch.equal(flat(before, critic), flat(after, critic))  # the value function did learn
+
+    def stats(path):
+        with open(path, "rb") as handle:
+            rms = pickle.load(handle).obs_rms
+        return rms.mean, rms.var
+
+    from perch_gym.train.cli import CONSTANT_FEATURE_VAR
+
+    mean, var = stats(tmp_path / "ppo" / "model.vecnormalize.pkl")
+    tuned_mean, tuned_var = stats(tmp_path / "tuned" / "model.vecnormalize.pkl")
+    # Fixed through the run: the source's statistics, never-moving features at unit variance.
+    np.testing.assert_array_equal(tuned_mean, mean)
+    np.testing.assert_array_equal(tuned_var, np.where(var < CONSTANT_FEATURE_VAR, 1.0, var))

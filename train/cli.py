@@ -92,6 +92,17 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         "or a YAML file of the same format",
     )
     parser.add_argument(
+        "--freeze-normalisation",
+        action="store_true",
+        help="keep the observation statistics fixed (those of --init-from, else of the start)",
+    )
+    parser.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=0,
+        help="env steps at the start in which only the value function learns (after --init-from)",
+    )
+    parser.add_argument(
         "--init-from",
         default=None,
         help="start from this policy's weights and normalisation (a shipped name or an SB3 zip)",
@@ -122,7 +133,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     from perch_gym.sb3 import make_vec_env
     from perch_gym.train.curriculum import CurriculumCallback
     from perch_gym.train.evaluate import evaluate
-    from perch_gym.train.progress import ProgressCallback, WallClockLog
+    from perch_gym.train.progress import CriticWarmup, ProgressCallback, WallClockLog
 
     out = Path(args.out)
     run_file = out / "run.json"
@@ -139,6 +150,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             "hyperparams_file",
             "curriculum",
             "init_from",
+            "freeze_normalisation",
+            "critic_warmup",
         )
         cadence = ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes")
         for key in run_keys + cadence:
@@ -174,6 +187,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             _adaptable(venv)
         else:
             venv = VecNormalize(venv, gamma=float(hyperparams.get("gamma", 0.99)))
+        if getattr(args, "freeze_normalisation", False):
+            venv.training = False  # the observation statistics stay the source's
         eval_venv = VecNormalize(eval_venv, training=False, norm_reward=False)
     if checkpoint:
         model = algo_cls.load(checkpoint[0], env=venv, device="cpu")
@@ -226,6 +241,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             ),
         ]
         + ([staging] if staging else [])
+        + ([CriticWarmup(args.critic_warmup)] if getattr(args, "critic_warmup", 0) else [])
     )
     remaining = max(0, args.timesteps - model.num_timesteps)
     model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not checkpoint)

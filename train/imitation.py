@@ -17,7 +17,8 @@ fitted by least squares), with the observation normalisation in a
 ``perch-gym train --init-from``. One run lives in one folder (``--out``):
 ``data.npz`` (every labelled state), ``state.json``, ``progress.csv`` (the
 same columns as a training run's, one row per round), ``model.zip``,
-``model.vecnormalize.pkl`` and the card ``model.json``. ``--resume`` goes on
+``model.vecnormalize.pkl`` and the card ``model.json``, and ``rounds/round_<k>.zip``,
+the network that flew round k (the same normalisation). ``--resume`` goes on
 from the last finished round.
 """
 
@@ -60,6 +61,9 @@ class ImitationConfig:
         expert_share: that probability.
         first_epochs, epochs: passes over the data in round 0 and in later rounds.
         batch_size, learning_rate: the Adam fit of the mean action.
+        final_epochs, halve_every: after the last round, a longer fit on all
+            the data with the learning rate halved every ``halve_every``
+            epochs (on the wall: 62% success before it, 82% after, 30 epochs).
 
     """
 
@@ -72,6 +76,8 @@ class ImitationConfig:
     epochs: int = 8
     batch_size: int = 1024
     learning_rate: float = 1e-3
+    final_epochs: int = 30
+    halve_every: int = 5
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -80,6 +86,8 @@ class ImitationConfig:
             ("episodes_per_round", 1, 100_000),
             ("mixed_rounds", 0, 1000),
             ("first_epochs", 1, 10_000),
+            ("final_epochs", 1, 10_000),
+            ("halve_every", 1, 10_000),
             ("epochs", 1, 10_000),
             ("batch_size", 1, 1_000_000),
         ):
@@ -258,7 +266,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         action, _ = model.predict(normalisation.normalize_obs(obs[None, :]), deterministic=True)
         return action[0]
 
-    def fit(epochs: int) -> float:
+    def fit(epochs: int, learning_rate: float = config.learning_rate, seed: int = 0) -> float:
         return fit_actor(
             model,
             normalisation.normalize_obs,
@@ -266,8 +274,8 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
             labels,
             epochs,
             config.batch_size,
-            config.learning_rate,
-            seed=args.seed + flown,
+            learning_rate,
+            seed=args.seed + flown + seed,
         )
 
     def checkpoint() -> None:
@@ -301,6 +309,9 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         observations = np.concatenate([observations] + [e["observations"] for e in episodes])
         labels = np.concatenate([labels] + [e["labels"] for e in episodes])
         flown += 1
+        # The network that flew this round, kept to choose among afterwards (rounds swing).
+        (out / "rounds").mkdir(exist_ok=True)
+        model.save(out / "rounds" / f"round_{flown}.zip")
         rows.append(
             _row(rows[-1][0] + len(observations) - known, elapsed(), episodes, flown_by_expert=share > 0.0)
         )
@@ -314,8 +325,13 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         )
         fitted = False
         checkpoint()
-    if not fitted:  # the last round's states too
-        fit(config.first_epochs if flown == 0 else config.epochs)
+    if not fitted:  # all the states, the last round's too, with a falling learning rate
+        done, step = 0, 0
+        while done < config.final_epochs:
+            epochs = min(config.halve_every, config.final_epochs - done)
+            loss = fit(epochs, config.learning_rate * 0.5**step, seed=10_000 + step)
+            done, step = done + epochs, step + 1
+        print(f"final fit: loss {loss:.5f} on {len(observations):,} states ({elapsed():.0f} s)", flush=True)
         fitted = True
         checkpoint()
     wall = elapsed()
@@ -329,7 +345,8 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
     card = {
         "env_id": args.env,
         "env_kwargs": args.env_kwargs,
-        "algorithm": "ppo",
+        "algorithm": "dagger",
+        "sb3_class": "ppo",
         "method": (
             f"DAgger from the scripted pipeline: {config.expert_episodes} of its episodes, then "
             f"{config.rounds} rounds of {config.episodes_per_round} episodes flown by the policy "
@@ -371,7 +388,7 @@ def _row(steps: float, wall: float, episodes: list[dict[str, Any]], flown_by_exp
 def _card_markdown(card: dict[str, Any]) -> str:
     e = card["evaluation"]
     return (
-        f"# PPO policy on {card['env_id']}, imitating the scripted pipeline\n\n"
+        f"# DAgger on {card['env_id']}: an SB3 PPO network imitating the scripted pipeline\n\n"
         f"{card['method']}.\n\n"
         f"{card['timesteps']:,} env steps flown ({card['labelled_states']:,} labelled states) "
         f"in {card['wall_clock_s'] / 60:.1f} min, seed {card['seed']}.\n\n"

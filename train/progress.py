@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from perch_gym.results import write_csv_atomic
@@ -79,3 +80,38 @@ class ProgressCallback(BaseCallback):
         if self.bar is not None:
             self.bar.n = self.num_timesteps
             self.bar.close()
+
+
+class CriticWarmup(BaseCallback):
+    """Freeze the actor (PPO/A2C policy net, action head, log std) for the first ``steps`` env steps.
+
+    A warm-started actor meets a value function that has never seen its task;
+    the first updates' advantages are then noise, and they moved an imitated
+    policy far from where it was. Only the value function learns until
+    ``steps``, from where on everything does.
+    """
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = int(steps)
+        self.frozen = False
+
+    def _actor_parameters(self):
+        policy = self.model.policy
+        yield from policy.mlp_extractor.policy_net.parameters()
+        yield from policy.action_net.parameters()
+        if isinstance(getattr(policy, "log_std", None), th.nn.Parameter):
+            yield policy.log_std
+
+    def _set(self, frozen: bool) -> None:
+        for parameter in self._actor_parameters():
+            parameter.requires_grad_(not frozen)
+        self.frozen = frozen
+
+    def _on_rollout_start(self) -> None:
+        frozen = self.num_timesteps < self.steps
+        if frozen != self.frozen:
+            self._set(frozen)
+
+    def _on_step(self) -> bool:
+        return True

@@ -2,10 +2,9 @@
 # in rl-zoo3's format. `perch-gym imitate` builds the network from policy_kwargs; fine-tuning
 # with `perch-gym train --init-from RUN/model.zip --hyperparams train/hyperparams/ppo_imitation.yml
 # --env-kwargs '{"action_type": "rates"}'` must use this file too, so the networks match.
-# Wider than ppo.yml's 64 x 64: the pipeline switches between phases (trajectory, MPC,
-# throttle) on small changes of the state, and 256 x 256 fitted it where a smaller net
-# did not. A small initial action noise (std e^-2 = 0.14) keeps fine-tuning's first
-# rollouts close to the imitated policy.
+# Wider than ppo.yml's 64 x 64 (a choice, not compared): the network must reproduce the
+# pipeline's switches between phases (trajectory, MPC, throttle). A small initial action
+# noise (std e^-2 = 0.14) keeps fine-tuning's first rollouts close to the imitated policy.
 perch_gym/PerchWall-v0: &imitation
   n_envs: 16
   n_timesteps: !!float 4e6
