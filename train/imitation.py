@@ -36,15 +36,13 @@ from typing import Any
 import numpy as np
 
 from perch_gym.results import write_csv_atomic, write_json_atomic, write_text_atomic
+from perch_gym.train.cli import CONSTANT_FEATURE_VAR  # features the pipeline never moves: unit variance
 from perch_gym.validation import check_number
 
 HYPERPARAMS_FILE = Path(__file__).resolve().parent / "hyperparams" / "ppo_imitation.yml"
 # Seeds of the episodes flown while imitating start here (plus 100,000 per --seed),
 # clear of the evaluation seeds that training runs and cards use (seed + 10,000 .. 30,049).
 SEED_BASE = 1_000_000
-# Features that barely move in the pipeline's episodes (the incline on a single-incline
-# id) get unit variance, as a warm start's do (train.cli.CONSTANT_FEATURE_VAR).
-CONSTANT_FEATURE_VAR = 1e-6
 
 
 @dataclass(frozen=True)
