@@ -199,7 +199,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             model.set_parameters(str(init["zip"]), exact_match=True, device="cpu")
 
     clock = WallClockLog(out / "progress.csv", elapsed_before)
-    state = {"args": _jsonable(vars(args)), "hyperparams": hyperparams}
+    state = {"args": jsonable(vars(args)), "hyperparams": hyperparams}
     staging = (
         CurriculumCallback(curriculum, out / "curriculum.csv", clock.elapsed, stage=stage)
         if curriculum
@@ -334,12 +334,9 @@ def _curriculum(schedule: str | None, env_id: str):
     return load_curriculum(env_id, None if schedule == "default" else Path(schedule))
 
 
-def _card_markdown(card: dict[str, Any]) -> str:
-    e = card["evaluation"]
+def evaluation_markdown(e: dict[str, Any]) -> str:
+    """The card's sentence on its evaluation (``evaluate``'s result)."""
     return (
-        f"# {card['algorithm'].upper()} on {card['env_id']}\n\n"
-        f"{card['timesteps']:,} env steps in {card['wall_clock_s'] / 60:.1f} min "
-        f"({card['steps_per_s']:,.0f} steps/s), seed {card['seed']}.\n\n"
         f"Evaluation, {e['episodes']} episodes, randomize={e['env_kwargs'].get('randomize')}, "
         f"seeds from {e['seed']}: success {e['success_rate']:.0%} "
         f"(95% Wilson {e['success_ci95'][0]:.0%}-{e['success_ci95'][1]:.0%}), crashes {e['crash_rate']:.0%}, "
@@ -348,8 +345,25 @@ def _card_markdown(card: dict[str, Any]) -> str:
     )
 
 
-def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
-    """The run's arguments as JSON values (the CLI's own callables left out)."""
+def evaluation_summary(e: dict[str, Any]) -> str:
+    """One line of the evaluation for the terminal."""
+    return (
+        f"success {e['success_rate']:.0%} over {e['episodes']} episodes, crashes {e['crash_rate']:.0%}, "
+        f"mean perched power {e['mean_perched_power_w']} W (hover {e['hover_power_w']:.0f} W)"
+    )
+
+
+def _card_markdown(card: dict[str, Any]) -> str:
+    return (
+        f"# {card['algorithm'].upper()} on {card['env_id']}\n\n"
+        f"{card['timesteps']:,} env steps in {card['wall_clock_s'] / 60:.1f} min "
+        f"({card['steps_per_s']:,.0f} steps/s), seed {card['seed']}.\n\n"
+        + evaluation_markdown(card["evaluation"])
+    )
+
+
+def jsonable(values: dict[str, Any]) -> dict[str, Any]:
+    """A run's arguments as JSON values (the CLI's own callables left out)."""
     return {k: (str(v) if isinstance(v, Path) else v) for k, v in values.items() if not callable(v)}
 
 
@@ -357,12 +371,9 @@ def main(argv: list[str] | None = None, args: argparse.Namespace | None = None) 
     """Entry point of ``perch-gym train`` and ``python -m perch_gym.train``."""
     args = args or build_parser().parse_args(argv)
     card = train(args)
-    e = card["evaluation"]
     print(
-        f"{card['algorithm']} on {card['env_id']}: "
-        f"{card['timesteps']:,} steps in {card['wall_clock_s']:.0f} s; "
-        f"success {e['success_rate']:.0%} over {e['episodes']} episodes, crashes {e['crash_rate']:.0%}, "
-        f"mean perched power {e['mean_perched_power_w']} W (hover {e['hover_power_w']:.0f} W)"
+        f"{card['algorithm']} on {card['env_id']}: {card['timesteps']:,} steps in "
+        f"{card['wall_clock_s']:.0f} s; {evaluation_summary(card['evaluation'])}"
     )
     print(f"wrote {Path(args.out) / 'model.zip'} and its card model.json")
     return 0

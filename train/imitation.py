@@ -36,7 +36,12 @@ from typing import Any
 import numpy as np
 
 from perch_gym.results import write_csv_atomic, write_json_atomic, write_text_atomic
-from perch_gym.train.cli import CONSTANT_FEATURE_VAR  # features the pipeline never moves: unit variance
+from perch_gym.train.cli import (
+    CONSTANT_FEATURE_VAR,  # features the pipeline never moves get unit variance
+    evaluation_markdown,
+    evaluation_summary,
+    jsonable,
+)
 from perch_gym.validation import check_number
 
 HYPERPARAMS_FILE = Path(__file__).resolve().parent / "hyperparams" / "ppo_imitation.yml"
@@ -284,7 +289,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         write_json_atomic(
             state_file,
             {
-                "args": _jsonable(vars(args)),
+                "args": jsonable(vars(args)),
                 "config": asdict(config),
                 "hyperparams": hyperparams,
                 "rounds_flown": flown,
@@ -384,33 +389,22 @@ def _row(steps: float, wall: float, episodes: list[dict[str, Any]], flown_by_exp
 
 
 def _card_markdown(card: dict[str, Any]) -> str:
-    e = card["evaluation"]
     return (
         f"# DAgger on {card['env_id']}: an SB3 PPO network imitating the scripted pipeline\n\n"
         f"{card['method']}.\n\n"
         f"{card['timesteps']:,} env steps flown ({card['labelled_states']:,} labelled states) "
         f"in {card['wall_clock_s'] / 60:.1f} min, seed {card['seed']}.\n\n"
-        f"Evaluation, {e['episodes']} episodes, randomize={e['env_kwargs'].get('randomize')}, "
-        f"seeds from {e['seed']}: success {e['success_rate']:.0%} "
-        f"(95% Wilson {e['success_ci95'][0]:.0%}-{e['success_ci95'][1]:.0%}), crashes {e['crash_rate']:.0%}, "
-        f"mean perched power {e['mean_perched_power_w']} W "
-        f"against free-air hover {e['hover_power_w']:.0f} W.\n"
+        + evaluation_markdown(card["evaluation"])
     )
-
-
-def _jsonable(values: dict[str, Any]) -> dict[str, Any]:
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in values.items() if not callable(v)}
 
 
 def main(argv: list[str] | None = None, args: argparse.Namespace | None = None) -> int:
     """Entry point of ``perch-gym imitate``."""
     args = args or build_parser().parse_args(argv)
     card = imitate(args)
-    e = card["evaluation"]
     print(
         f"imitation on {card['env_id']}: {card['timesteps']:,} steps in {card['wall_clock_s']:.0f} s; "
-        f"success {e['success_rate']:.0%} over {e['episodes']} episodes, crashes {e['crash_rate']:.0%}, "
-        f"mean perched power {e['mean_perched_power_w']} W (hover {e['hover_power_w']:.0f} W)"
+        f"{evaluation_summary(card['evaluation'])}"
     )
     print(f"wrote {Path(args.out) / 'model.zip'} and its card model.json")
     return 0
