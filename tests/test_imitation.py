@@ -63,8 +63,26 @@ def test_fit_brings_the_mean_action_onto_the_labels(tmp_path):
     assert loss < 0.01 and after < 0.01 < 0.1 * before
 
 
+def test_weighted_fit_lands_on_the_weighted_mean_of_conflicting_labels():
+    import stable_baselines3 as sb3
+
+    from perch_gym.sb3 import make_vec_env
+
+    venv = make_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
+    model = sb3.PPO("MlpPolicy", venv, device="cpu", seed=0, policy_kwargs={"net_arch": [64, 64]})
+    # One observation labelled 0.6 (weight 1) and -0.4 (weight 0.25): the weighted least-squares
+    # answer is (1 * 0.6 + 0.25 * -0.4) / 1.25 = 0.4; unweighted it would be 0.1.
+    observations = np.zeros((400, 32), dtype=np.float32)
+    labels = np.where(np.arange(400)[:, None] % 2 == 0, 0.6, -0.4).astype(np.float32) * np.ones(4)
+    weights = np.where(np.arange(400) % 2 == 0, 1.0, 0.25)
+    fit_actor(model, lambda o: o, observations, labels, epochs=60, batch_size=400,
+              learning_rate=3e-3, seed=0, weights=weights)  # fmt: skip
+    mean = model.predict(observations[:1], deterministic=True)[0][0]
+    np.testing.assert_allclose(mean, 0.4, atol=0.02)
+
+
 def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
-    card = imitate(small_run(tmp_path, "--rounds", "1"))
+    card = imitate(small_run(tmp_path, "--rounds", "1", "--perched-weight", "0.5"))
     out = tmp_path / "run"
     state = json.loads((out / "state.json").read_text())
     assert state["rounds_flown"] == 1 and state["fitted"]
@@ -78,6 +96,7 @@ def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
     )
     state = json.loads((out / "state.json").read_text())
     assert state["rounds_flown"] == 2 and state["samples"] > samples
+    assert state["config"]["perched_weight"] == 0.5  # the run's own setting, not the default
     assert len(np.load(out / "data.npz")["labels"]) == state["samples"]
     assert sorted(p.name for p in (out / "rounds").glob("*.zip")) == ["round_1.zip", "round_2.zip"]
     rows = (out / "progress.csv").read_text().strip().splitlines()
@@ -92,3 +111,5 @@ def test_bad_settings_name_the_setting():
         ImitationConfig(rounds=-1)
     with pytest.raises(ValueError, match="expert_share"):
         ImitationConfig(expert_share=1.5)
+    with pytest.raises(ValueError, match="perched_weight"):
+        ImitationConfig(perched_weight=0.0)

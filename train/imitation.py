@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from perch_gym.envs.observation import OBS_SLICES
 from perch_gym.results import write_csv_atomic, write_json_atomic, write_text_atomic
 from perch_gym.train.cli import (
     CONSTANT_FEATURE_VAR,  # features the pipeline never moves get unit variance
@@ -67,6 +68,9 @@ class ImitationConfig:
         final_epochs, halve_every: after the last round, a longer fit on all
             the data with the learning rate halved every ``halve_every``
             epochs (on the wall: 62% success before it, 82% after, 30 epochs).
+        perched_weight: the fit's weight of states with all four pads on the
+            plane, against 1 for the rest. Perched states are three quarters
+            of the data, but the crashes happen in flight (the ground's flip).
 
     """
 
@@ -81,6 +85,7 @@ class ImitationConfig:
     learning_rate: float = 1e-3
     final_epochs: int = 30
     halve_every: int = 5
+    perched_weight: float = 1.0
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -99,6 +104,7 @@ class ImitationConfig:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
         check_number("expert_share", self.expert_share, 0.0, 1.0)
         check_number("learning_rate", self.learning_rate, 1e-7, 1.0)
+        check_number("perched_weight", self.perched_weight, 1e-3, 1.0)
 
 
 def fly_episode(
@@ -147,14 +153,19 @@ def fit_actor(
     batch_size: int,
     learning_rate: float,
     seed: int,
+    weights: np.ndarray | None = None,
 ) -> float:
-    """Least-squares fit of the PPO policy's mean action to the labels; return the last epoch's mean loss."""
+    """Least-squares fit of the PPO policy's mean action to the labels; return the last epoch's mean loss.
+
+    ``weights`` (one per state, default all 1) weigh each state's squared error.
+    """
     import torch
 
     policy = model.policy
     generator = torch.Generator().manual_seed(int(seed))
     x = torch.as_tensor(normalise(observations), dtype=torch.float32)
     y = torch.as_tensor(np.clip(labels, -1.0, 1.0), dtype=torch.float32)  # the env clips its actions
+    w = torch.as_tensor(np.ones(len(x)) if weights is None else weights, dtype=torch.float32)
     parameters = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
     optimiser = torch.optim.Adam(parameters, lr=learning_rate)
     policy.set_training_mode(True)
@@ -165,7 +176,8 @@ def fit_actor(
         for start in range(0, len(x), batch_size):
             batch = order[start : start + batch_size]
             mean = policy.get_distribution(x[batch]).distribution.mean
-            loss = torch.mean((mean - y[batch]) ** 2)
+            squared = torch.mean((mean - y[batch]) ** 2, dim=1)
+            loss = torch.sum(w[batch] * squared) / torch.sum(w[batch]).clamp_min(1e-12)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -189,6 +201,12 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     parser.add_argument("--rounds", type=int, default=ImitationConfig.rounds)
     parser.add_argument("--expert-episodes", type=int, default=ImitationConfig.expert_episodes)
     parser.add_argument("--episodes-per-round", type=int, default=ImitationConfig.episodes_per_round)
+    parser.add_argument(
+        "--perched-weight",
+        type=float,
+        default=ImitationConfig.perched_weight,
+        help="the fit's weight of perched states (all four pads on), in [0.001, 1]; flight states weigh 1",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/imitate", help="the run's folder")
     parser.add_argument("--resume", action="store_true", help="go on from the last finished round in --out")
@@ -216,14 +234,19 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
     if resumed:
         saved = json.loads(state_file.read_text())
         rounds_goal = args.rounds
-        for key in ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round"):
+        kept = ["env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round"]
+        kept += ["perched_weight"] if "perched_weight" in saved["args"] else []  # runs made before it
+        for key in kept:
             setattr(args, key, saved["args"][key])
         args.rounds = max(int(rounds_goal), 0)
     else:
         args.env_kwargs = {"action_type": "rates", "randomize": True, **json.loads(args.env_kwargs or "{}")}
         args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_FILE)
     config = ImitationConfig(
-        rounds=args.rounds, expert_episodes=args.expert_episodes, episodes_per_round=args.episodes_per_round
+        rounds=args.rounds,
+        expert_episodes=args.expert_episodes,
+        episodes_per_round=args.episodes_per_round,
+        perched_weight=getattr(args, "perched_weight", ImitationConfig.perched_weight),
     )
     hyperparams = load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
     torch.manual_seed(args.seed)
@@ -270,6 +293,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         return action[0]
 
     def fit(epochs: int, learning_rate: float = config.learning_rate, seed: int = 0) -> float:
+        perched = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
         return fit_actor(
             model,
             normalisation.normalize_obs,
@@ -279,6 +303,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
             config.batch_size,
             learning_rate,
             seed=args.seed + flown + seed,
+            weights=np.where(perched, config.perched_weight, 1.0),
         )
 
     def checkpoint() -> None:
