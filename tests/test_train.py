@@ -106,6 +106,23 @@ def test_the_shipped_ceiling_policy_loads_and_perches():
     assert successes >= 3
 
 
+def test_the_shipped_ground_imitation_policy_loads_and_perches():
+    policy = load_policy("dagger_PerchGround-v0")
+    card = policy.card
+    assert card["algorithm"] == "dagger" and card["sb3_class"] == "ppo"
+    assert card["evaluation"]["episodes"] == 50 and card["evaluation"]["success_rate"] >= 0.9  # the target
+    assert (POLICY_DIR / "dagger_PerchGround-v0.zip").stat().st_size < 5e6
+    env = gym.make(card["env_id"], **card["env_kwargs"])
+    successes = 0
+    for seed in range(4):  # seeded; at the cards' 90-96%, 2 or fewer of 4 is a 1-5% event
+        obs, _ = env.reset(seed=seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        successes += bool(info["is_success"])
+    assert successes >= 3
+
+
 @pytest.mark.slow
 def test_rl_zoo3_trains_from_the_shipped_hyperparameter_file(tmp_path):
     """rl-zoo3's own CLI reads train/hyperparams/ppo.yml and trains on a perch_gym id."""

@@ -381,6 +381,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
             f"(the first {config.mixed_rounds} mixed, {config.expert_share:.0%} of steps by the pipeline), "
             "each state labelled with the pipeline's action; "
             "the PPO policy's mean action fitted by least squares"
+            + (f", perched states weighted {config.perched_weight:g}" if config.perched_weight != 1.0 else "")
         ),
         "imitation": asdict(config),
         "hyperparameters": hyperparams,
