@@ -90,20 +90,26 @@ def test_load_policy_names_a_missing_or_corrupt_file(tmp_path):
         load_policy(corrupt)
 
 
+def successes_over_seeds(policy, env, seeds) -> int:
+    """Episodes flown by ``policy`` from each seed that end in ``is_success``."""
+    successes = 0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        successes += bool(info["is_success"])
+    return successes
+
+
 def test_the_shipped_ceiling_policy_loads_and_perches():
     policy = load_policy("ppo_PerchCeiling-v0")
     card = policy.card
     assert card["env_id"] == "perch_gym/PerchCeiling-v0" and card["evaluation"]["episodes"] == 50
     assert (POLICY_DIR / "ppo_PerchCeiling-v0.zip").stat().st_size < 5e6
     env = gym.make("perch_gym/PerchCeiling-v0", **card["env_kwargs"])
-    successes = 0
-    for seed in range(4):  # seeded, so the count is fixed: at the card's 92%, 2 or fewer of 4 is a 3% event
-        obs, _ = env.reset(seed=seed)
-        terminated = truncated = False
-        while not (terminated or truncated):
-            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
-        successes += bool(info["is_success"])
-    assert successes >= 3
+    # Seeded, so the count is fixed: at the card's 92%, 2 or fewer of 4 is a 3% event.
+    assert successes_over_seeds(policy, env, range(4)) >= 3
 
 
 def test_the_shipped_ground_imitation_policy_loads_and_perches():
@@ -113,14 +119,8 @@ def test_the_shipped_ground_imitation_policy_loads_and_perches():
     assert card["evaluation"]["episodes"] == 50 and card["evaluation"]["success_rate"] >= 0.9  # the target
     assert (POLICY_DIR / "dagger_PerchGround-v0.zip").stat().st_size < 5e6
     env = gym.make(card["env_id"], **card["env_kwargs"])
-    successes = 0
-    for seed in range(4):  # seeded; at the cards' 90-96%, 2 or fewer of 4 is a 1-5% event
-        obs, _ = env.reset(seed=seed)
-        terminated = truncated = False
-        while not (terminated or truncated):
-            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
-        successes += bool(info["is_success"])
-    assert successes >= 3
+    # Seeded; at the cards' 90-96%, 2 or fewer of 4 is a 1-5% event.
+    assert successes_over_seeds(policy, env, range(4)) >= 3
 
 
 @pytest.mark.slow

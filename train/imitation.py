@@ -246,7 +246,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         rounds=args.rounds,
         expert_episodes=args.expert_episodes,
         episodes_per_round=args.episodes_per_round,
-        perched_weight=getattr(args, "perched_weight", ImitationConfig.perched_weight),
+        perched_weight=args.perched_weight,
     )
     hyperparams = load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
     torch.manual_seed(args.seed)
