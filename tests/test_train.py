@@ -310,3 +310,31 @@ def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tm
     # Fixed through the run: the source's statistics, never-moving features at unit variance.
     np.testing.assert_array_equal(tuned_mean, mean)
     np.testing.assert_array_equal(tuned_var, np.where(var < CONSTANT_FEATURE_VAR, 1.0, var))
+
+
+def test_a_warm_start_takes_the_action_noise_of_its_own_hyperparameters(tmp_path):
+    import stable_baselines3 as sb3
+    import torch
+    import yaml
+
+    train(run_args(tmp_path, "ppo"))  # the source
+    src_zip = tmp_path / "ppo" / "model.zip"
+    block = yaml.safe_load(small_hyperparams(tmp_path, "ppo").read_text())
+    block["perch_gym/PerchCeiling-v0"]["policy_kwargs"] = "dict(log_std_init=-3.5)"
+    quiet = tmp_path / "quiet.yml"
+    quiet.write_text(yaml.safe_dump(block))
+    tuned = build_parser().parse_args(
+        [
+            "--out", str(tmp_path / "tuned"), "--hyperparams", str(quiet),
+            "--init-from", str(src_zip), "--critic-warmup", "100000",
+            "--checkpoint-every", "256", "--eval-every", "512",
+            "--eval-episodes", "2", "--final-episodes", "2",
+            *SMALL["ppo"],
+        ]
+    )  # fmt: skip
+    train(tuned)
+    before = sb3.PPO.load(src_zip, device="cpu").policy
+    after = sb3.PPO.load(tmp_path / "tuned" / "model.zip", device="cpu").policy
+    assert torch.max(torch.abs(before.log_std)) < 0.5  # trained a little from 0, SB3's default
+    assert torch.equal(after.log_std, torch.full((4,), -3.5))  # frozen by the warm-up, so exact
+    assert torch.equal(before.action_net.weight, after.action_net.weight)

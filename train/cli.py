@@ -107,6 +107,24 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         default=None,
         help="start from this policy's weights and normalisation (a shipped name or an SB3 zip)",
     )
+    parser.add_argument(
+        "--demonstrations",
+        default=None,
+        help="a perch-gym imitate run (folder or data.npz) whose labelled states keep the actor "
+        "near the pipeline's actions (PPO only; see --demo-batches)",
+    )
+    parser.add_argument(
+        "--demo-batches",
+        type=int,
+        default=16,
+        help="Adam steps (512 states each) on the demonstrations after each PPO update",
+    )
+    parser.add_argument(
+        "--demo-perched-weight",
+        type=float,
+        default=1.0,
+        help="weight of the demonstrations' perched states (as perch-gym imitate --perched-weight)",
+    )
     return parser
 
 
@@ -132,6 +150,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     from perch_gym.sb3 import make_vec_env
     from perch_gym.train.curriculum import CurriculumCallback
+    from perch_gym.train.demonstrations import DemonstrationLoss, load_demonstrations
     from perch_gym.train.evaluate import evaluate
     from perch_gym.train.progress import CriticWarmup, ProgressCallback, WallClockLog
 
@@ -152,6 +171,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             "init_from",
             "freeze_normalisation",
             "critic_warmup",
+            "demonstrations",
+            "demo_batches",
+            "demo_perched_weight",
         )
         cadence = ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes")
         for key in run_keys + cadence:
@@ -170,6 +192,15 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         args.timesteps = int(args.timesteps or hyperparams.get("n_timesteps", 1e6))
         elapsed_before = 0.0
     algo_cls = getattr(sb3, args.algo.upper())
+    demonstration_loss = None
+    if getattr(args, "demonstrations", None):
+        if args.algo != "ppo":
+            raise ValueError(f"--demonstrations works with --algo ppo, got --algo {args.algo}")
+        demonstration_loss = DemonstrationLoss(
+            load_demonstrations(args.demonstrations, args.demo_perched_weight),
+            batches=args.demo_batches,
+            seed=args.seed,
+        )
 
     curriculum = _curriculum(args.curriculum, args.env)
     init = init_source(args.init_from) if args.init_from else None
@@ -197,6 +228,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         model = algo_cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", **kwargs)
         if init:
             model.set_parameters(str(init["zip"]), exact_match=True, device="cpu")
+            _restart_action_noise(model, kwargs.get("policy_kwargs", {}))
 
     clock = WallClockLog(out / "progress.csv", elapsed_before)
     state = {"args": jsonable(vars(args)), "hyperparams": hyperparams}
@@ -242,6 +274,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         ]
         + ([staging] if staging else [])
         + ([CriticWarmup(args.critic_warmup)] if getattr(args, "critic_warmup", 0) else [])
+        + ([demonstration_loss] if demonstration_loss else [])
     )
     remaining = max(0, args.timesteps - model.num_timesteps)
     model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=not checkpoint)
@@ -278,6 +311,16 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             else None
         ),
         "init_from": init["card"] if init else None,
+        "demonstrations": (
+            {
+                "source": str(args.demonstrations),
+                "states": int(len(demonstration_loss.data["observations"])),
+                "batches_per_update": args.demo_batches,
+                "perched_weight": args.demo_perched_weight,
+            }
+            if demonstration_loss
+            else None
+        ),
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
@@ -288,6 +331,22 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     write_json_atomic(out / "model.json", card)
     write_text_atomic(out / "model.md", _card_markdown(card))
     return card
+
+
+def _restart_action_noise(model: Any, policy_kwargs: dict[str, Any]) -> None:
+    """Set a warm-started Gaussian policy's log std to this run's ``log_std_init``.
+
+    The source zip carries its own log std; an imitated policy never used it.
+    The noise of the first rollouts must be this run's choice: the wall and
+    ground DAgger networks crash within 0.7 s in every episode at std 0.135
+    (log std -2) and perch as often as without noise at std 0.03.
+    """
+    import torch
+
+    log_std = getattr(model.policy, "log_std", None)
+    if isinstance(log_std, torch.nn.Parameter) and "log_std_init" in policy_kwargs:
+        with torch.no_grad():
+            log_std.fill_(float(policy_kwargs["log_std_init"]))
 
 
 def init_source(name_or_path: str) -> dict[str, Any]:

@@ -3,8 +3,10 @@
 # with `perch-gym train --init-from RUN/model.zip --hyperparams train/hyperparams/ppo_imitation.yml
 # --env-kwargs '{"action_type": "rates"}'` must use this file too, so the networks match.
 # Wider than ppo.yml's 64 x 64 (a choice, not compared): the network must reproduce the
-# pipeline's switches between phases (trajectory, MPC, throttle). A small initial action
-# noise (std e^-2 = 0.14) keeps fine-tuning's first rollouts close to the imitated policy.
+# pipeline's switches between phases (trajectory, MPC, throttle). The initial action noise
+# of fine-tuning is small (std e^-3.5 = 0.030; `--init-from` sets it, whatever the source's):
+# at std 0.135 the wall and ground DAgger networks crash within 0.7 s in every episode, at
+# 0.03 they perch as often as without noise, and PPO learns only from rollouts that perch.
 perch_gym/PerchWall-v0: &imitation
   n_envs: 16
   n_timesteps: !!float 4e6
@@ -18,7 +20,7 @@ perch_gym/PerchWall-v0: &imitation
   learning_rate: !!float 5e-5
   ent_coef: 0.0
   clip_range: 0.1
-  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-2.0)"
+  policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-3.5)"
 
 perch_gym/PerchGround-v0:
   <<: *imitation
