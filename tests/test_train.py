@@ -112,14 +112,18 @@ def test_the_shipped_ceiling_policy_loads_and_perches():
     assert successes_over_seeds(policy, env, range(4)) >= 3
 
 
-def test_the_shipped_ground_imitation_policy_loads_and_perches():
-    policy = load_policy("dagger_PerchGround-v0")
+@pytest.mark.parametrize("name", ["dagger_PerchGround-v0", "ppo_PerchGround-v0"])
+def test_the_shipped_ground_policies_load_and_perch(name):
+    policy = load_policy(name)
     card = policy.card
-    assert card["algorithm"] == "dagger" and card["sb3_class"] == "ppo"
+    if name.startswith("dagger"):
+        assert card["algorithm"] == "dagger" and card["sb3_class"] == "ppo"
+    else:  # PPO fine-tuned from the DAgger network: the card names its start
+        assert card["algorithm"] == "ppo" and card["init_from"]["policy"] == "dagger_PerchGround-v0"
     assert card["evaluation"]["episodes"] == 50 and card["evaluation"]["success_rate"] >= 0.9  # the target
-    assert (POLICY_DIR / "dagger_PerchGround-v0.zip").stat().st_size < 5e6
+    assert (POLICY_DIR / f"{name}.zip").stat().st_size < 5e6
     env = gym.make(card["env_id"], **card["env_kwargs"])
-    # Seeded; at the cards' 90-96%, 2 or fewer of 4 is a 1-5% event.
+    # Seeded; at the cards' 90-98%, 2 or fewer of 4 is a 1-5% event.
     assert successes_over_seeds(policy, env, range(4)) >= 3
 
 

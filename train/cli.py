@@ -116,7 +116,7 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     parser.add_argument(
         "--demo-batches",
         type=int,
-        default=16,
+        default=32,
         help="Adam steps (512 states each) on the demonstrations after each PPO update",
     )
     parser.add_argument(
@@ -413,10 +413,22 @@ def evaluation_summary(e: dict[str, Any]) -> str:
 
 
 def _card_markdown(card: dict[str, Any]) -> str:
+    start = ""
+    if card.get("init_from"):
+        start += f"Started from `{card['init_from']['policy']}`"
+        demos = card.get("demonstrations")
+        if demos:
+            start += (
+                f", with a behaviour-cloning term on the {demos['states']:,} labelled states of "
+                f"`{demos['source']}` ({demos['batches_per_update']} batches of 512 after each PPO "
+                f"update, perched states weighted {demos['perched_weight']:g})"
+            )
+        start += ".\n\n"
     return (
         f"# {card['algorithm'].upper()} on {card['env_id']}\n\n"
         f"{card['timesteps']:,} env steps in {card['wall_clock_s'] / 60:.1f} min "
         f"({card['steps_per_s']:,.0f} steps/s), seed {card['seed']}.\n\n"
+        + start
         + evaluation_markdown(card["evaluation"])
     )
 

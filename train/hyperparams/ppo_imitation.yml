@@ -17,7 +17,7 @@ perch_gym/PerchWall-v0: &imitation
   n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 5e-5
+  learning_rate: !!float 1e-5
   ent_coef: 0.0
   clip_range: 0.1
   policy_kwargs: "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), log_std_init=-3.5)"
