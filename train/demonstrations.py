@@ -11,8 +11,9 @@ Here the demonstrations are a ``perch-gym imitate`` run's ``data.npz``: the
 states its DAgger rounds visited, each labelled with the pipeline's action.
 After every PPO update, :class:`DemonstrationLoss` takes ``batches`` Adam steps
 on the (weighted) squared error between the actor's mean action and those
-labels, at PPO's current learning rate; PPO's own steps then move the actor
-only where their advantages agree from one update to the next.
+labels, at PPO's current learning rate. Noise in PPO's steps is pulled back
+towards the labels after every update; a change that PPO's advantages keep
+asking for, update after update, can still build up.
 """
 
 from __future__ import annotations
