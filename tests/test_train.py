@@ -273,6 +273,19 @@ def test_every_shipped_curriculum_stage_is_a_valid_start():
         )
 
 
+def tuned_args(tmp_path, hyperparams, src_zip, *extra):
+    """A small PPO run into tmp_path/tuned from ``src_zip``, its actor frozen throughout."""
+    return build_parser().parse_args(
+        [
+            "--out", str(tmp_path / "tuned"), "--hyperparams", str(hyperparams),
+            "--init-from", str(src_zip), "--critic-warmup", "100000",
+            "--checkpoint-every", "256", "--eval-every", "512",
+            "--eval-episodes", "2", "--final-episodes", "2",
+            *SMALL["ppo"], *extra,
+        ]
+    )  # fmt: skip
+
+
 def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tmp_path):
     import pickle
 
@@ -281,16 +294,7 @@ def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tm
 
     train(run_args(tmp_path, "ppo"))
     src_zip = tmp_path / "ppo" / "model.zip"
-    tuned = build_parser().parse_args(
-        [
-            "--out", str(tmp_path / "tuned"), "--hyperparams", str(small_hyperparams(tmp_path, "ppo")),
-            "--init-from", str(src_zip), "--freeze-normalisation", "--critic-warmup", "100000",
-            "--checkpoint-every", "256", "--eval-every", "512",
-            "--eval-episodes", "2", "--final-episodes", "2",
-            *SMALL["ppo"],
-        ]
-    )  # fmt: skip
-    train(tuned)
+    train(tuned_args(tmp_path, small_hyperparams(tmp_path, "ppo"), src_zip, "--freeze-normalisation"))
     before = sb3.PPO.load(src_zip, device="cpu").policy
     after = sb3.PPO.load(tmp_path / "tuned" / "model.zip", device="cpu").policy
 
@@ -327,16 +331,7 @@ def test_a_warm_start_takes_the_action_noise_of_its_own_hyperparameters(tmp_path
     block["perch_gym/PerchCeiling-v0"]["policy_kwargs"] = "dict(log_std_init=-3.5)"
     quiet = tmp_path / "quiet.yml"
     quiet.write_text(yaml.safe_dump(block))
-    tuned = build_parser().parse_args(
-        [
-            "--out", str(tmp_path / "tuned"), "--hyperparams", str(quiet),
-            "--init-from", str(src_zip), "--critic-warmup", "100000",
-            "--checkpoint-every", "256", "--eval-every", "512",
-            "--eval-episodes", "2", "--final-episodes", "2",
-            *SMALL["ppo"],
-        ]
-    )  # fmt: skip
-    train(tuned)
+    train(tuned_args(tmp_path, quiet, src_zip))
     before = sb3.PPO.load(src_zip, device="cpu").policy
     after = sb3.PPO.load(tmp_path / "tuned" / "model.zip", device="cpu").policy
     assert torch.max(torch.abs(before.log_std)) < 0.5  # trained a little from 0, SB3's default

@@ -24,7 +24,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.envs.observation import OBS_SLICES
+from perch_gym.train.imitation import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.validation import check_number
 
 
@@ -50,8 +50,7 @@ def load_demonstrations(path: str | Path, perched_weight: float = 1.0) -> dict[s
         raise ValueError(
             f"demonstrations: {file} holds {len(observations)} observations and {len(labels)} labels"
         )
-    perched = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
-    weights = np.where(perched, perched_weight, 1.0).astype(np.float32)
+    weights = perched_weights(observations, perched_weight)
     return {"observations": observations, "labels": labels, "weights": weights}
 
 
@@ -82,8 +81,7 @@ class DemonstrationLoss(BaseCallback):
         self.last_loss = float("nan")
 
     def _actor_parameters(self) -> list[th.nn.Parameter]:
-        policy = self.model.policy
-        return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+        return actor_parameters(self.model.policy)
 
     def _on_training_start(self) -> None:
         learning_rate = self.model.policy.optimizer.param_groups[0]["lr"]
@@ -113,8 +111,7 @@ class DemonstrationLoss(BaseCallback):
             x = th.as_tensor(normalise(obs) if normalise else obs, dtype=th.float32)
             y = th.as_tensor(self.data["labels"][index])
             w = th.as_tensor(self.data["weights"][index])
-            mean = policy.get_distribution(x).distribution.mean
-            loss = th.sum(w * th.mean((mean - y) ** 2, dim=1)) / th.sum(w)
+            loss = weighted_action_error(policy, x, y, w)
             self.optimiser.zero_grad()
             loss.backward()
             self.optimiser.step()

@@ -144,6 +144,26 @@ def fly_episode(
     }
 
 
+def perched_weights(observations: np.ndarray, perched_weight: float) -> np.ndarray:
+    """The fit's weight of each state: ``perched_weight`` with all four pads on the plane, else 1."""
+    perched = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
+    return np.where(perched, perched_weight, 1.0).astype(np.float32)
+
+
+def actor_parameters(policy: Any) -> list[Any]:
+    """The parameters of an SB3 actor-critic policy's mean action (policy net and action head)."""
+    return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+
+
+def weighted_action_error(policy: Any, x: Any, y: Any, w: Any) -> Any:
+    """Weighted mean over states of the squared error (mean over components) of the mean action."""
+    import torch
+
+    mean = policy.get_distribution(x).distribution.mean
+    squared = torch.mean((mean - y) ** 2, dim=1)
+    return torch.sum(w * squared) / torch.sum(w).clamp_min(1e-12)
+
+
 def fit_actor(
     model: Any,
     normalise: Any,
@@ -166,8 +186,7 @@ def fit_actor(
     x = torch.as_tensor(normalise(observations), dtype=torch.float32)
     y = torch.as_tensor(np.clip(labels, -1.0, 1.0), dtype=torch.float32)  # the env clips its actions
     w = torch.as_tensor(np.ones(len(x)) if weights is None else weights, dtype=torch.float32)
-    parameters = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
-    optimiser = torch.optim.Adam(parameters, lr=learning_rate)
+    optimiser = torch.optim.Adam(actor_parameters(policy), lr=learning_rate)
     policy.set_training_mode(True)
     loss_sum = 0.0
     for _ in range(epochs):
@@ -175,9 +194,7 @@ def fit_actor(
         loss_sum = 0.0
         for start in range(0, len(x), batch_size):
             batch = order[start : start + batch_size]
-            mean = policy.get_distribution(x[batch]).distribution.mean
-            squared = torch.mean((mean - y[batch]) ** 2, dim=1)
-            loss = torch.sum(w[batch] * squared) / torch.sum(w[batch]).clamp_min(1e-12)
+            loss = weighted_action_error(policy, x[batch], y[batch], w[batch])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -293,7 +310,6 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         return action[0]
 
     def fit(epochs: int, learning_rate: float = config.learning_rate, seed: int = 0) -> float:
-        perched = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
         return fit_actor(
             model,
             normalisation.normalize_obs,
@@ -303,7 +319,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
             config.batch_size,
             learning_rate,
             seed=args.seed + flown + seed,
-            weights=np.where(perched, config.perched_weight, 1.0),
+            weights=perched_weights(observations, config.perched_weight),
         )
 
     def checkpoint() -> None:
