@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from perch_gym.control import ACTION_MOTORS
 from perch_gym.frames import plane_quaternion
 from perch_gym.params import PLAUSIBLE_RANGES, VehicleParams, apply_overrides
 from perch_gym.physics import rotor as rotor_model
@@ -51,7 +52,6 @@ from perch_gym.results import markdown_table, save_figure_atomic, write_json_ato
 from perch_gym.sim import QuadSim
 from perch_gym.validation import UsageError
 
-MOTORS = 2  # index of the "motors" action type (control.ACTION_TYPES)
 STEP_FRACTION = 0.01  # throttle search: step down by 1% of the hover command ...
 DWELL_S = 1.5  # ... every 1.5 s
 PRESS_FRACTION = 1.3  # press on at 1.3 x the hover command (paper: "high positive thrust")
@@ -186,7 +186,7 @@ def run_command(sim: QuadSim, command: float, seconds: float) -> tuple[np.ndarra
     positions = np.empty((steps, 3))
     on_board, energy = True, 0.0
     for k in range(steps):
-        if sim.step(action, MOTORS):
+        if sim.step(action, ACTION_MOTORS):
             raise RuntimeError(f"simulation diverged at {sim.time_s:.3f} s")
         positions[k] = sim.plane_frame_state()[0]
         on_board &= bool(sim.contacts().pads_on_board.all())

@@ -23,6 +23,23 @@ from perch_gym._jit import jit
 from perch_gym.physics.rotor import command_for_fraction
 
 ACTION_TYPES = ("rates", "attitude", "motors")
+# The index of each action type in ACTION_TYPES: what the compiled kernel reads.
+# Plain ints, so numba compiles them in as constants.
+ACTION_RATES, ACTION_ATTITUDE, ACTION_MOTORS = 0, 1, 2
+assert ACTION_TYPES[ACTION_RATES] == "rates" and ACTION_TYPES[ACTION_ATTITUDE] == "attitude"
+assert ACTION_TYPES[ACTION_MOTORS] == "motors"
+
+
+def action_index(action_type: str) -> int:
+    """The kernel's index of ``action_type`` (one of ``ACTION_TYPES``).
+
+    Raises:
+        ValueError: ``action_type`` is not one of ``ACTION_TYPES``.
+
+    """
+    if action_type not in ACTION_TYPES:
+        raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
+    return ACTION_TYPES.index(action_type)
 
 # Layout of ControllerGains.as_array(), the ``gains`` that inner_loop reads:
 # its one source. Plain ints, so numba compiles them in as constants.
@@ -192,17 +209,18 @@ def inner_loop(
 ) -> None:
     """Motor commands for one physics step from an env action in [-1, 1]^4.
 
-    ``action_type``: 0 rates [collective, p, q, r], 1 attitude [collective,
-    plane roll, plane pitch, yaw rate], 2 motors [u0..u3]. ``gains`` is
+    ``action_type``: ``ACTION_RATES`` [collective, p, q, r],
+    ``ACTION_ATTITUDE`` [collective, plane roll, plane pitch, yaw rate],
+    ``ACTION_MOTORS`` [u0..u3]. ``gains`` is
     ``ControllerGains.as_array()`` (indices ``GAIN_*``); ``curve`` the ESC
     curve (THR_MDL_FAC) that :func:`allocate` inverts.
     """
-    if action_type == 2:
+    if action_type == ACTION_MOTORS:
         for i in range(4):
             out[i] = action[i]
         return
     rates = np.empty(3)
-    if action_type == 0:
+    if action_type == ACTION_RATES:
         for i in range(3):
             rates[i] = action[i + 1] * gains[GAIN_MAX_RATE + i]
     else:

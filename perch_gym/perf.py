@@ -20,7 +20,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from perch_gym.control import ACTION_TYPES
+from perch_gym.control import ACTION_RATES, ACTION_TYPES
 from perch_gym.envs.task import TaskConfig
 from perch_gym.params import GRAVITY
 from perch_gym.results import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
@@ -91,7 +91,7 @@ def sim_and_raw_rates(n_steps: int, repeats: int) -> dict[str, float]:
     env = gym.make(ENV_ID, action_type="rates")
     env.reset(seed=0)
     sim = env.unwrapped.sim
-    action, index = _HOVER_ACTIONS["rates"].astype(np.float64), ACTION_TYPES.index("rates")
+    action, index = _HOVER_ACTIONS["rates"].astype(np.float64), ACTION_RATES
     position, quat = sim.data.qpos[:3].copy(), sim.data.qpos[3:7].copy()
     counter = [0]
 
@@ -140,7 +140,7 @@ print({n} / (time.perf_counter() - start))
 def interpreted_sim_rate(n_steps: int) -> float:
     """QuadSim.step with numba switched off: the same inner loop run by the interpreter."""
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    script = _INTERPRETED_SCRIPT.format(n=n_steps, rates=ACTION_TYPES.index("rates"))
+    script = _INTERPRETED_SCRIPT.format(n=n_steps, rates=ACTION_RATES)
     output = subprocess.run(
         [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
     )

@@ -31,7 +31,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from perch_gym import kernel
+from perch_gym import control, kernel
 from perch_gym._jit import COMPILED, jit_parallel, mujoco_handles, prange, records
 from perch_gym.envs import task
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE, fill_observation
@@ -206,7 +206,8 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._range_up, self._range_down = first._range_up, first._range_down
         self._contact_adr, self._force_adr = first._contact_adr, first._force_adr
         self._pad_geoms = first.pad_geom_ids.copy()
-        self._n_substeps, self._action_type = first.n_substeps, self.envs[0]._action_index
+        self._n_substeps = first.n_substeps
+        self._action_type = control.action_index(self.envs[0].action_type)
         self._rules = self.envs[0]._rules
         handles = [mujoco_handles(s.model, s.data) for s in sims]
         if COMPILED:

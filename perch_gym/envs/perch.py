@@ -162,10 +162,8 @@ class PerchEnv(gym.Env):
         self._incline_range = _check_incline(incline_deg)
         self.plane_yaw_deg = check_number("plane_yaw_deg", plane_yaw_deg, -360.0, 360.0)
         self.plane_offset = check_vector3("plane_offset", plane_offset, 2.0)
-        if action_type not in control.ACTION_TYPES:
-            raise ValueError(f"action_type must be one of {control.ACTION_TYPES}, got {action_type!r}")
+        self._action_index = control.action_index(action_type)
         self.action_type = action_type
-        self._action_index = control.ACTION_TYPES.index(action_type)
         wind_speed = check_number("wind_speed", wind_speed, 0.0, 20.0)
         wind_dir_deg = check_number("wind_dir_deg", wind_dir_deg, -360.0, 360.0)
         self.randomize = check_bool("randomize", randomize)
