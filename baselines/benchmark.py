@@ -132,13 +132,14 @@ def _resolve_file(name: str) -> PolicyEntry:
     except (FileNotFoundError, ValueError) as error:
         entry.error = str(error)
         return entry
-    card = policy.card or {}
     entry.source = str(path)
     entry.name = path.stem if name.endswith(".zip") or os.sep in name else name
     entry.digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    env_kwargs = card.get("env_kwargs", {})
+    # The benchmark sets the incline and the randomisation of each cell; the
+    # action type is the policy's own, from the env its card describes.
+    env_kwargs = policy.env_kwargs
     entry.action_type = env_kwargs.get("action_type", "rates")
-    entry.trained_on = card.get("env_id")
+    entry.trained_on = policy.env_id
     incline = env_kwargs.get("incline_deg")
     if incline is None and entry.trained_on:
         incline = gym.spec(entry.trained_on).kwargs.get("incline_deg")

@@ -37,6 +37,9 @@ class LoadedPolicy:
         obs_mean, obs_var: their observation mean and variance (None without normalisation).
         card: the policy's JSON card, if one lies beside it.
 
+    Make the env it was trained on with :meth:`make_env`: a policy flown on
+    another action type than its card's does not perch.
+
     """
 
     def __init__(self, model: Any, normalisation: Normalisation | None, card: dict[str, Any] | None) -> None:
@@ -45,6 +48,49 @@ class LoadedPolicy:
         self.obs_mean = self.obs_var = None
         if self.normalisation is not None:
             self.obs_mean, self.obs_var = self.normalisation.obs_mean, self.normalisation.obs_var
+
+    @property
+    def env_id(self) -> str | None:
+        """The id its card says it was trained on (None without a card)."""
+        return (self.card or {}).get("env_id")
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env kwargs its card says it was trained with (the action type among them)."""
+        return dict((self.card or {}).get("env_kwargs") or {})
+
+    def env_spec(self, env_id: str | None = None, **overrides: Any) -> tuple[str, dict[str, Any]]:
+        """``(env_id, kwargs)`` of the env its card describes, ``overrides`` on top.
+
+        Args:
+            env_id: another id to fly it on (default: the card's).
+            **overrides: env kwargs that replace the card's (``incline_deg=45.0``).
+
+        Raises:
+            ValueError: no ``env_id`` given and no card names one.
+
+        """
+        env_id = env_id or self.env_id
+        if env_id is None:
+            raise ValueError(
+                "env_id: this policy has no card naming its env; pass env_id= "
+                "(and action_type= if it was not trained on 'rates')"
+            )
+        return env_id, {**self.env_kwargs, **overrides}
+
+    def make_env(self, env_id: str | None = None, **overrides: Any) -> Any:
+        """``gym.make`` of the env its card describes (id, action type, randomisation), overrides on top."""
+        import gymnasium as gym
+
+        env_id, kwargs = self.env_spec(env_id, **overrides)
+        return gym.make(env_id, **kwargs)
+
+    def make_vector_env(self, num_envs: int, env_id: str | None = None, **overrides: Any) -> Any:
+        """:class:`perch_gym.vector.PerchVectorEnv` of ``num_envs`` vehicles on the card's env."""
+        import gymnasium as gym
+
+        env_id, kwargs = self.env_spec(env_id, **overrides)
+        return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
 
     def normalise(self, obs: np.ndarray) -> np.ndarray:
         """The observation as the policy saw it in training."""

@@ -9,19 +9,23 @@ import numpy as np
 from perch_gym.stats import wilson_interval
 
 
-def evaluate(policy: Any, env_id: str, episodes: int, seed: int, n_envs: int = 10, **env_kwargs: Any) -> dict:
+def evaluate(
+    policy: Any, env_id: str | None, episodes: int, seed: int, n_envs: int = 10, **env_kwargs: Any
+) -> dict:
     """Run ``episodes`` full episodes (vehicle i seeded ``seed + i``) and summarise them.
 
-    The mean perched power is over every control step spent perched, in W,
-    beside the vehicles' free-air hover power.
+    A loaded policy (:func:`perch_gym.policies.load_policy`) flies the env its
+    card describes (:meth:`~perch_gym.policies.LoadedPolicy.make_vector_env`),
+    ``env_id`` (None: the card's) and ``env_kwargs`` on top; any other object
+    with SB3's ``predict`` (a model in training) flies ``env_id`` with
+    ``env_kwargs``. The mean perched power is over every control step spent
+    perched, in W, beside the vehicles' free-air hover power.
     """
     import gymnasium as gym
 
-    from perch_gym.vector import PerchVectorEnv
-
-    spec = gym.spec(env_id)
+    env_id, env_kwargs = evaluation_env_spec(policy, env_id, env_kwargs)
     n = max(1, min(n_envs, episodes))
-    envs = PerchVectorEnv(num_envs=n, **{**spec.kwargs, **env_kwargs})
+    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
     obs, info = envs.reset(seed=seed)
     # Each vehicle runs a fixed share of the episodes, so short (crashed)
     # episodes are not over-counted.
@@ -58,3 +62,16 @@ def evaluate(policy: Any, env_id: str, episodes: int, seed: int, n_envs: int = 1
         "mean_perched_power_w": round(float(np.mean(perched_power)), 1) if perched_power else None,
         "hover_power_w": hover,
     }
+
+
+
+def evaluation_env_spec(
+    policy: Any, env_id: str | None, env_kwargs: dict[str, Any]
+) -> tuple[str, dict[str, Any]]:
+    """``(env_id, kwargs)`` that ``policy`` is evaluated on: its card's, or ``env_id`` with ``env_kwargs``."""
+    env_spec = getattr(policy, "env_spec", None)
+    if env_spec is not None:
+        return env_spec(env_id, **env_kwargs)
+    if env_id is None:
+        raise ValueError("env_id: a policy without a card needs the id to evaluate it on")
+    return env_id, dict(env_kwargs)
