@@ -168,46 +168,128 @@ def make_config(
     return cfg
 
 
-@jit
-def control_step(
-    m_ptr,
-    d_ptr,
-    n_substeps,
-    action_type,
-    action,
-    plane_rot,
-    body_id,
-    xmat,
-    qpos,
-    qvel,
-    sensordata,
-    range_up,
-    range_down,
-    contact_adr,
-    force_adr,
-    pad_geoms,
-    geom_friction,
-    ctrl,
-    xfrc_applied,
-    rotor_state,
-    warning_number,
-    status,
-    config,
-    gains,
-    inertia,
-    mixer_inv,
-    out,
-):  # noqa: D417 - compiled kernel; arguments documented in QuadSim.step
-    """Advance ``n_substeps`` physics steps with the vehicle physics in the loop.
+# control_step's arguments, grouped by role into plain tuples. Each builder
+# below is the one place its order is written (control_step unpacks in the
+# same order). Plain tuples because numba dispatches them at about the cost of
+# separate arguments, where named tuples cost some 15 us more per call
+# (measured, 2026-12-16) -- a fifth of a control step.
 
-    ``status`` (:data:`STATUS_SIZE`) carries contact and warning state from
-    one call to the next; ``rotor_state`` (2, 4) the rotor speeds and reversal
-    time left; ``warning_number`` is the data's warning counters. A step that
-    diverges (non-finite or runaway state, or a new MuJoCo instability
-    warning) sets the ``error`` output. With
-    adhesion on, the pads' friction (``geom_friction`` of the model, rows
-    ``pad_geoms``) is set from their last normal forces at the end.
+
+def model_layout(n_substeps, body_id, range_up, range_down, contact_adr, force_adr, pad_geoms) -> tuple:
+    """Where the kernel finds things in the model: the same for every vehicle of one scene."""
+    return (n_substeps, body_id, range_up, range_down, contact_adr, force_adr, pad_geoms)
+
+
+def data_buffers(model: mujoco.MjModel, data: mujoco.MjData) -> tuple:
+    """Views into one vehicle's MjData (and the model's geom friction, which adhesion sets)."""
+    return (
+        data.xmat,
+        data.qpos,
+        data.qvel,
+        data.sensordata,
+        data.ctrl,
+        data.xfrc_applied,
+        model.geom_friction,
+        data.warning.number,
+    )
+
+
+def vehicle_constants(config, gains, inertia, mixer_inv) -> tuple:
+    """The vehicle's constants: its :data:`KERNEL_CONFIG` record (shape (1,)), gains, inertia, mixer."""
+    return (config, gains, inertia, mixer_inv)
+
+
+def vehicle_state(rotor_state, status) -> tuple:
+    """What carries over between control steps: rotor speeds and reversal time left (2, 4), and ``status``."""
+    return (rotor_state, status)
+
+
+@jit
+def buffers_row(stacked, i):
+    """Vehicle ``i``'s :func:`data_buffers` from a tuple of per-vehicle lists (the batched env)."""
+    xmat, qpos, qvel, sensordata, ctrl, xfrc_applied, geom_friction, warning_number = stacked
+    views = (xmat[i], qpos[i], qvel[i], sensordata[i])
+    return views + (ctrl[i], xfrc_applied[i], geom_friction[i], warning_number[i])
+
+
+@jit
+def constants_row(stacked, i):
+    """Vehicle ``i``'s :func:`vehicle_constants` from stacked arrays (the batched env)."""
+    config, gains, inertia, mixer_inv = stacked
+    return (config[i : i + 1], gains[i], inertia[i], mixer_inv[i])
+
+
+@jit
+def state_row(stacked, i):
+    """Vehicle ``i``'s :func:`vehicle_state` from stacked arrays (the batched env)."""
+    rotor_state, status = stacked
+    return (rotor_state[i], status[i])
+
+
+@jit
+def drive_rotors(cfg, commands, sensordata, range_up, range_down, rotor_state, ctrl, out):
+    """One physics step of the four rotors: ESC and lag, proximity gains, thrust and torque into ``ctrl``.
+
+    Returns the electrical power drawn, W (avionics included).
     """
+    electrical = cfg.avionics_w
+    for i in range(4):
+        target = target_speed(commands[i], cfg.max_speed, cfg.deadband, cfg.thrust_curve)
+        omega, left = step_speed(
+            rotor_state[0, i],
+            rotor_state[1, i],
+            target,
+            cfg.physics_dt,
+            cfg.lag_decay,
+            cfg.dead_time,
+            cfg.stopped_speed,
+        )
+        rotor_state[0, i] = omega
+        rotor_state[1, i] = left
+        gain = rotor_gain(
+            omega,
+            sensordata[range_up + i],
+            sensordata[range_down + i],
+            cfg.prop_radius,
+            cfg.ceiling_a0,
+            cfg.ceiling_min_ratio,
+            cfg.ground_min_ratio,
+            cfg.max_ratio,
+            cfg.taper_ratio,
+            cfg.ceiling_on,
+            cfg.ground_on,
+        )
+        ctrl[i] = thrust(omega, cfg.thrust_coeff, cfg.reverse_ratio, gain)
+        ctrl[4 + i] = reaction_torque(omega, cfg.torque_coeff)
+        out[OUT_THRUST + i] = ctrl[i]
+        out[OUT_GAIN + i] = gain
+        out[OUT_COMMAND + i] = commands[i]
+        electrical += power_model.shaft_power(omega, cfg.torque_coeff) / cfg.efficiency
+        if target != 0.0:  # the ESC drives this motor: its no-load loss
+            electrical += cfg.no_load_w
+    return electrical
+
+
+@jit
+def control_step(handles, layout, buffers, constants, state, action_type, action, plane_rot, out):
+    """Advance one control period (``n_substeps`` physics steps) with the vehicle physics in the loop.
+
+    ``handles`` are :func:`perch_gym._jit.mujoco_handles`; ``layout``,
+    ``buffers``, ``constants`` and ``state`` the tuples built by
+    :func:`model_layout`, :func:`data_buffers`, :func:`vehicle_constants` and
+    :func:`vehicle_state`; ``action_type`` a ``control.ACTION_*`` index;
+    ``out`` receives :data:`OUT_FIELDS`. ``state``'s ``status``
+    (:data:`STATUS_SIZE`) carries contact and warning state from one call to
+    the next. A step that diverges (non-finite or runaway state, or a new
+    MuJoCo instability warning) sets the ``error`` output. With adhesion on,
+    the pads' friction (``geom_friction`` rows ``pad_geoms``) is set from
+    their last normal forces at the end.
+    """
+    m_ptr, d_ptr = handles
+    n_substeps, body_id, range_up, range_down, contact_adr, force_adr, pad_geoms = layout
+    xmat, qpos, qvel, sensordata, ctrl, xfrc_applied, geom_friction, warning_number = buffers
+    config, gains, inertia, mixer_inv = constants
+    rotor_state, status = state
     cfg = config[0]
     commands = np.empty(4)
     energy = 0.0
@@ -247,41 +329,7 @@ def control_step(
             cfg.thrust_curve,
             commands,
         )
-        electrical = cfg.avionics_w
-        for i in range(4):
-            target = target_speed(commands[i], cfg.max_speed, cfg.deadband, cfg.thrust_curve)
-            omega, left = step_speed(
-                rotor_state[0, i],
-                rotor_state[1, i],
-                target,
-                cfg.physics_dt,
-                cfg.lag_decay,
-                cfg.dead_time,
-                cfg.stopped_speed,
-            )
-            rotor_state[0, i] = omega
-            rotor_state[1, i] = left
-            gain = rotor_gain(
-                omega,
-                sensordata[range_up + i],
-                sensordata[range_down + i],
-                cfg.prop_radius,
-                cfg.ceiling_a0,
-                cfg.ceiling_min_ratio,
-                cfg.ground_min_ratio,
-                cfg.max_ratio,
-                cfg.taper_ratio,
-                cfg.ceiling_on,
-                cfg.ground_on,
-            )
-            ctrl[i] = thrust(omega, cfg.thrust_coeff, cfg.reverse_ratio, gain)
-            ctrl[4 + i] = reaction_torque(omega, cfg.torque_coeff)
-            out[OUT_THRUST + i] = ctrl[i]
-            out[OUT_GAIN + i] = gain
-            out[OUT_COMMAND + i] = commands[i]
-            electrical += power_model.shaft_power(omega, cfg.torque_coeff) / cfg.efficiency
-            if target != 0.0:  # the ESC drives this motor: its no-load loss
-                electrical += cfg.no_load_w
+        electrical = drive_rotors(cfg, commands, sensordata, range_up, range_down, rotor_state, ctrl, out)
         drag_force(qvel[0:3], cfg.wind, cfg.half_rho_cda, body_force)
         mj_step2(m_ptr, d_ptr)
         energy += electrical * cfg.physics_dt

@@ -102,6 +102,9 @@ class QuadSim:
         self.model.opt.timestep = physics_dt
         self.data = mujoco.MjData(self.model)
         self._lookup_names()
+        # The model indices the kernel reads (kernel.model_layout): fixed for the scene.
+        sensors = (self._range_up, self._range_down, self._contact_adr, self._force_adr)
+        self.kernel_layout = kernel.model_layout(self.n_substeps, self.body_id, *sensors, self.pad_geom_ids)
         self._nominal_mass = float(self.model.body_mass[self.body_id])  # as compiled from the MJCF
         self._nominal_inertia = self.model.body_inertia[self.body_id].copy()
         self.rotor_state = np.zeros((2, 4))  # [speed rad/s; reversal time left s]
@@ -342,7 +345,7 @@ class QuadSim:
 
         Args:
             action: rates/attitude/motors action (see ``control.inner_loop``).
-            action_type: index into ``control.ACTION_TYPES``.
+            action_type: ``control.ACTION_RATES``, ``ACTION_ATTITUDE`` or ``ACTION_MOTORS``.
 
         Returns:
             True if the simulation diverged (non-finite or runaway state, or a
@@ -352,31 +355,14 @@ class QuadSim:
         d = self.data
         self._action[:] = action
         kernel.control_step(
-            *mujoco_handles(self.model, d),
-            self.n_substeps,
+            mujoco_handles(self.model, d),
+            self.kernel_layout,
+            kernel.data_buffers(self.model, d),
+            self.kernel_constants(),
+            self.kernel_state(),
             action_type,
             self._action,
             self.plane_rot,
-            self.body_id,
-            d.xmat,
-            d.qpos,
-            d.qvel,
-            d.sensordata,
-            self._range_up,
-            self._range_down,
-            self._contact_adr,
-            self._force_adr,
-            self.pad_geom_ids,
-            self.model.geom_friction,
-            d.ctrl,
-            d.xfrc_applied,
-            self.rotor_state,
-            d.warning.number,
-            self._status,
-            self._cfg,
-            self._gains,
-            self.inertia,
-            self._mixer_inv,
             self._out,
         )
         self.energy_j += self._out[kernel.OUT_ENERGY]
@@ -444,6 +430,14 @@ class QuadSim:
             state[at["rotation"]].reshape(3, 3),
             state[at["body_rates"]],
         )
+
+    def kernel_constants(self) -> tuple:
+        """The vehicle's constants for the kernel (:func:`~perch_gym.kernel.vehicle_constants`)."""
+        return kernel.vehicle_constants(self._cfg, self._gains, self.inertia, self._mixer_inv)
+
+    def kernel_state(self) -> tuple:
+        """What the kernel carries between control steps (:func:`~perch_gym.kernel.vehicle_state`)."""
+        return kernel.vehicle_state(self.rotor_state, self._status)
 
     def plane_state_vector(self) -> np.ndarray:
         """The plane-frame state as one new (18,) array: position, velocity, rotation (row-major), rates."""

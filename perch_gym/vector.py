@@ -45,78 +45,32 @@ _CRASHED, _PERCHED, _TRUNCATED, _ERROR = range(4)
 
 @jit_parallel
 def _step_all(
-    models,
-    datas,
-    n_substeps,
-    action_type,
-    actions,
-    plane_rots,
-    centres,
-    body_id,
-    xmats,
-    qposs,
-    qvels,
-    sensordatas,
-    warnings,
-    range_up,
-    range_down,
-    contact_adr,
-    force_adr,
-    pad_geoms,
-    geom_frictions,
-    ctrls,
-    xfrcs,
-    rotor_states,
-    statuses,
-    configs,
-    gains,
-    inertias,
-    mixer_invs,
-    outs,
-    rules,
-    pad_height,
-    hover_powers,
-    max_speeds,
-    incline_rads,
-    previous_actions,
-    progress,
-    terms,
-    states,
-    obs,
-    flags,
-    rewards,
-):  # noqa: D417 - the stacked per-vehicle arrays of PerchVectorEnv
-    """Step every vehicle one control period: physics, task verdict, observation."""
-    crash_weight = rules[0].weights[len(REWARD_TERMS) - 1]
+    handles, layout, buffers, constants, carried, action_type, actions, plane_rots, outs, scoring, episode
+):
+    """Step every vehicle one control period: physics, task verdict, observation.
+
+    The first five are :func:`perch_gym.kernel.control_step`'s groups, one
+    entry per vehicle (``layout`` shared); ``scoring`` and ``episode`` are the
+    task's inputs and per-vehicle results, in the orders unpacked below
+    (built by :meth:`PerchVectorEnv._allocate`).
+    """
+    models, datas = handles
+    rules, pad_height, centres, hover_powers, max_speeds, incline_rads = scoring
+    previous_actions, progress, terms, states, obs, flags, rewards = episode
+    body_id = layout[1]
+    xmats, qposs, qvels = buffers[0], buffers[1], buffers[2]
+    rotor_states = carried[0]
     for vehicle in prange(actions.shape[0]):
         i = np.intp(vehicle)  # prange counts unsigned; lists index signed
         kernel.control_step(
-            models[i],
-            datas[i],
-            n_substeps,
+            (models[i], datas[i]),
+            layout,
+            kernel.buffers_row(buffers, i),
+            kernel.constants_row(constants, i),
+            kernel.state_row(carried, i),
             action_type,
             actions[i],
             plane_rots[i],
-            body_id,
-            xmats[i],
-            qposs[i],
-            qvels[i],
-            sensordatas[i],
-            range_up,
-            range_down,
-            contact_adr,
-            force_adr,
-            pad_geoms,
-            geom_frictions[i],
-            ctrls[i],
-            xfrcs[i],
-            rotor_states[i],
-            warnings[i],
-            statuses[i],
-            configs[i : i + 1],
-            gains[i],
-            inertias[i],
-            mixer_invs[i],
             outs[i],
         )
         for k in range(4):
@@ -124,15 +78,8 @@ def _step_all(
             flags[i, k] = False
         kernel.plane_state(qposs[i], qvels[i], xmats[i][body_id], plane_rots[i], centres[i], states[i])
         out = outs[i]
-        if out[kernel.OUT_ERROR] > 0.0:
-            # As PerchEnv: the last good observation stays, the crash penalty is paid.
-            for k in range(states.shape[1]):
-                if not np.isfinite(states[i, k]):
-                    states[i, k] = 0.0
-            for k in range(terms.shape[1]):
-                terms[i, k] = 0.0
-            terms[i, terms.shape[1] - 1] = crash_weight * task.cost_crash(True)
-            rewards[i] = terms[i, terms.shape[1] - 1]
+        if out[kernel.OUT_ERROR] > 0.0:  # the last good observation stays in obs[i]
+            rewards[i] = task.physics_error_step(rules, states[i], terms[i])
             flags[i, _CRASHED] = True
             flags[i, _ERROR] = True
             continue
@@ -202,41 +149,26 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         """Stacked per-vehicle arrays for the compiled step, and lists of each MjData's buffers."""
         n, sims = self.num_envs, [env.sim for env in self.envs]
         first = sims[0]
-        self._body_id, self._pad_height = first.body_id, first.pad_height_m
-        self._range_up, self._range_down = first._range_up, first._range_down
-        self._contact_adr, self._force_adr = first._contact_adr, first._force_adr
-        self._pad_geoms = first.pad_geom_ids.copy()
-        self._n_substeps = first.n_substeps
+        self._pad_height = first.pad_height_m
         self._action_type = control.action_index(self.envs[0].action_type)
         self._rules = self.envs[0]._rules
         handles = [mujoco_handles(s.model, s.data) for s in sims]
         if COMPILED:
-            self._models = np.array([h[0] for h in handles], dtype=np.intp)
-            self._datas = np.array([h[1] for h in handles], dtype=np.intp)
+            self._handles = tuple(np.array(column, dtype=np.intp) for column in zip(*handles))
         else:
-            self._models, self._datas = [h[0] for h in handles], [h[1] for h in handles]
-
-        def buffers(get):  # one view per vehicle into its own MjData/MjModel
-            views = [get(s) for s in sims]
-            return numba.typed.List(views) if COMPILED else views
-
-        self._xmats = buffers(lambda s: s.data.xmat)
-        self._qposs = buffers(lambda s: s.data.qpos)
-        self._qvels = buffers(lambda s: s.data.qvel)
-        self._sensordatas = buffers(lambda s: s.data.sensordata)
-        self._warnings = buffers(lambda s: s.data.warning.number)
-        self._ctrls = buffers(lambda s: s.data.ctrl)
-        self._xfrcs = buffers(lambda s: s.data.xfrc_applied)
-        self._geom_frictions = buffers(lambda s: s.model.geom_friction)
+            self._handles = tuple(list(column) for column in zip(*handles))
+        self._layout = first.kernel_layout  # one scene: the same indices for every vehicle
+        # One list per buffer, one view per vehicle into its own MjData/MjModel.
+        views = zip(*(kernel.data_buffers(s.model, s.data) for s in sims))
+        self._buffers = tuple(numba.typed.List(column) if COMPILED else list(column) for column in views)
+        own = first.kernel_constants()
+        self._constants = (records(n, kernel.KERNEL_CONFIG), *(np.zeros((n, *a.shape)) for a in own[1:]))
+        self._configs = self._constants[0]
+        self._carried = tuple(np.zeros((n, *a.shape)) for a in first.kernel_state())
+        self._rotor_states = self._carried[0]
         self._actions = np.zeros((n, 4))
         self._plane_rots = np.zeros((n, 3, 3))
         self._centres = np.zeros((n, 3))
-        self._rotor_states = np.zeros((n, 2, 4))
-        self._statuses = np.zeros((n, kernel.STATUS_SIZE))
-        self._configs = records(n, kernel.KERNEL_CONFIG)
-        self._gains = np.zeros((n, first._gains.shape[0]))
-        self._inertias = np.zeros((n, 3))
-        self._mixer_invs = np.zeros((n, 4, 4))
         self._outs = np.zeros((n, kernel.OUT_SIZE))
         self._hover_powers = np.zeros(n)
         self._max_speeds = np.zeros(n)
@@ -248,6 +180,11 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
         self._flags = np.zeros((n, 4), dtype=np.bool_)
         self._rewards = np.zeros(n)
+        # _step_all's task groups (the order it unpacks): filled in place, never rebound.
+        self._scoring = (self._rules, self._pad_height, self._centres)
+        self._scoring += (self._hover_powers, self._max_speeds, self._incline_rads)
+        self._episode = (self._previous_actions, self._progress, self._terms, self._states)
+        self._episode += (self._obs, self._flags, self._rewards)
         self._energies = np.zeros(n)
         self._times = np.zeros(n)
         # The wind played per step (turbulence): each vehicle's block of values and its own cursor.
@@ -263,9 +200,11 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         """Copy vehicle ``i``'s state after its reset into the stacked arrays."""
         env, sim = self.envs[i], self.envs[i].sim
         self._plane_rots[i], self._centres[i] = sim.plane_rot, sim.plane_centre
-        self._rotor_states[i], self._statuses[i], self._outs[i] = sim.rotor_state, sim._status, sim._out
-        self._configs[i] = sim._cfg[0]
-        self._gains[i], self._inertias[i], self._mixer_invs[i] = sim._gains, sim.inertia, sim._mixer_inv
+        for stacked, own in zip(self._carried, sim.kernel_state()):
+            stacked[i] = own
+        for stacked, own in zip(self._constants, sim.kernel_constants()):
+            stacked[i : i + 1] = own
+        self._outs[i] = sim._out
         self._hover_powers[i] = sim.hover_power_w
         self._max_speeds[i] = sim.params.rotor.max_speed_rad_s
         self._incline_rads[i] = np.radians(sim.incline_deg)
@@ -324,46 +263,17 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         if COMPILED:
             numba.set_num_threads(self.num_threads)
         _step_all(
-            self._models,
-            self._datas,
-            self._n_substeps,
+            self._handles,
+            self._layout,
+            self._buffers,
+            self._constants,
+            self._carried,
             self._action_type,
             self._actions,
             self._plane_rots,
-            self._centres,
-            self._body_id,
-            self._xmats,
-            self._qposs,
-            self._qvels,
-            self._sensordatas,
-            self._warnings,
-            self._range_up,
-            self._range_down,
-            self._contact_adr,
-            self._force_adr,
-            self._pad_geoms,
-            self._geom_frictions,
-            self._ctrls,
-            self._xfrcs,
-            self._rotor_states,
-            self._statuses,
-            self._configs,
-            self._gains,
-            self._inertias,
-            self._mixer_invs,
             self._outs,
-            self._rules,
-            self._pad_height,
-            self._hover_powers,
-            self._max_speeds,
-            self._incline_rads,
-            self._previous_actions,
-            self._progress,
-            self._terms,
-            self._states,
-            self._obs,
-            self._flags,
-            self._rewards,
+            self._scoring,
+            self._episode,
         )
         self._energies += self._outs[:, kernel.OUT_ENERGY]
         self._times += self.envs[0].dt

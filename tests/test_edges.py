@@ -46,12 +46,13 @@ def test_start_distance_accepts_exactly_the_range_it_states(randomize):
         "| `start_distance` | float | `1.0` | start from the board centre along plane -z, m, in [0.335, 2.5]"
         in doc
     )
-    note = " ".join(doc[doc.index("(*) The least") :].split())
+    note = " ".join(doc[doc.index("(*) At least") :].split())
     default, randomized = (
-        float(x) for x in re.findall(r"(\d\.\d{3}) m (?:by default|with `randomize=True`)", note)
+        float(x) for x in re.findall(r"(\d\.\d{3}) m (?:by default|with ``randomize=True``)", note)
     )
+    method = " ".join(PerchEnv.min_start_distance.__doc__.split())
     ceiling, wall, ground = (
-        float(x) for x in re.findall(r"(\d\.\d{3}) m (?:at the ceiling|at the wall|over the ground)", note)
+        float(x) for x in re.findall(r"(\d\.\d{3}) m (?:at the ceiling|at the wall|over the ground)", method)
     )
     extra = randomized - default  # the randomised start's extra noise along the normal
     cases = [("perch_gym/Perch-v0", {}, randomized if randomize else default)] + [

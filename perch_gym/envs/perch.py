@@ -17,8 +17,9 @@ import numpy as np
 
 from perch_gym import control, kernel
 from perch_gym._jit import jit
-from perch_gym.envs import task
+from perch_gym.envs import placement, task
 from perch_gym.envs.episode_wind import EpisodeWind
+from perch_gym.envs.info import step_info
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE, OBS_SLICES, fill_observation
 from perch_gym.envs.randomize import randomize_plane, randomize_vehicle
 from perch_gym.envs.rendering import RENDER_MODES, EpisodeRenderer
@@ -35,7 +36,6 @@ from perch_gym.validation import check_bool, check_number, check_vector3
 
 __all__ = ["OBS_SIZE", "OBS_SLICES", "PerchEnv"]
 
-START_CLEARANCE_M = 0.05  # m, least gap between the vehicle (any geom) and the board at the start
 _POSITION, _VELOCITY = kernel.STATE_SLICES["position"], kernel.STATE_SLICES["velocity"]
 
 
@@ -43,59 +43,27 @@ class PerchEnv(gym.Env):
     """Perch a bidirectional-thrust quadrotor on a 1.2 m board at any incline.
 
     ## Description
-    The quadrotor of Zou et al. (HKU), 1.131 kg, hovers ``start_distance``
-    from the centre of a target board whose incline runs from 0 deg (ceiling)
-    through 90 deg (wall) to 180 deg (ground). It must turn its top side to the
-    board and perch on its four guard pads, then hold with as little power as
-    the ceiling effect allows. Physics at 500 Hz (rotor lag, 3D-mode ESC with
-    reversal dead time, per-rotor ceiling/ground effect from ray casts, drag,
-    electrical power), control at 100 Hz.
+    The quadrotor of Zou et al. (HKU) starts hovering ``start_distance`` from
+    the centre of a board whose incline runs from 0 deg (ceiling) through 90
+    (wall) to 180 (ground), turns its top side to the board, perches on its
+    four guard pads and holds with as little power as the ceiling effect
+    allows. Physics at 500 Hz, control at 100 Hz. The Environments page of the
+    docs has each part in full; in short:
 
-    ## Action Space
-    ``Box(-1, 1, (4,), float32)``; values outside are clipped, NaN/inf raise.
-    - ``rates``: [collective thrust (-1 full reverse .. +1 full forward),
-      body rates p, q, r (x ``ControllerGains.max_rate_rad_s``)].
-    - ``attitude``: [collective, roll, pitch relative to the plane (paper eq. 2;
-      0 = perched attitude; x pi and pi/2), yaw rate].
-    - ``motors``: four motor commands (3D mode; sign = spin direction).
-
-    ## Observation Space
-    ``Box(32,) float32``, plane frame (origin at the board centre, +z into the
-    board, +y down the slope); layout ``observation.OBS_FIELDS``: position (3, m), velocity
-    (3, m/s), plane-from-body rotation (9, row-major), body rates (3, rad/s),
-    rotor speed / max (4), guard contacts (4), sin/cos incline (2), previous
-    action (4). Clipped to the space's bounds; never NaN.
-
-    ## Rewards
-    Sum of weighted terms (``TaskConfig.w_*``), each in ``info["reward_<t>"]``:
-    progress (metres gained toward the perch point), alignment (body +z along
-    plane +z near the board), contact (pads on the board), perched (time
-    perched), power (the step's electrical energy in seconds of hover,
-    negative), crash (-1 once). Each unweighted term lies within
-    ``task.term_bounds(dt)`` per step, so a step's reward is bounded.
-
-    ## Starting State
-    Hovering level, nose along plane x, rotors at hover speed, at
-    ``start_distance`` along the plane's -z from its centre (``start_attitude``
-    > 0 turns the body about plane x that fraction of the way to the perched
-    attitude: a reverse curriculum's near starts), with uniform noise
-    (``TaskConfig.start_*_noise``, times ``reset_noise_scale``). The board is
-    placed so that the start is 1 m above the floor where it can be; a
-    combination whose start could touch the board or lie below 0.3 m, or whose
-    board would reach under the floor, is rejected by the constructor.
-
-    ## Episode End
-    ``terminated``: crash or a diverging simulation (``info["physics_error"]``).
-    A crash is any vehicle geom but a pad touching anything (the ducts, which
-    carry the guards, may touch the board but nothing else), a pad touching
-    anything but the board, a normal speed above ``crash_impact_speed_m_s``
-    just before the guards first touch the board (``info["impact_speed_m_s"]``),
-    or leaving the ``flight_radius_m`` ball; contacts are checked at every
-    physics step. ``truncated``: after ``max_episode_seconds`` (the env's own
-    limit; the ids register no ``max_episode_steps``). ``info["is_success"]``:
-    perched without a break for the last ``hold_seconds``. Steps after the end
-    (before ``reset()``) repeat the final observation and flags with zero
-    reward and warn once.
+    - **Actions** ``Box(-1, 1, (4,), float32)`` (clipped; NaN/inf raise):
+      ``rates`` [collective, body rates], ``attitude`` [collective, roll and
+      pitch relative to the plane (0, 0: the perched attitude), yaw rate],
+      ``motors`` [four signed motor commands].
+    - **Observation** ``Box(32,) float32`` in the plane frame
+      (``observation.OBS_FIELDS``); clipped to its bounds, never NaN.
+    - **Reward**: the weighted terms ``TaskConfig.w_*``, each in
+      ``info["reward_<term>"]`` and bounded per step (``task.term_bounds``).
+    - **Start**: level hover (``start_attitude`` > 0 turns it toward the
+      perched attitude) with uniform noise; a start that could touch the board
+      or lie under the floor is refused by the constructor.
+    - **End**: ``terminated`` on a crash or a diverging simulation
+      (``info["physics_error"]``), ``truncated`` after ``max_episode_seconds``;
+      ``info["is_success"]``: perched for the last ``hold_seconds``.
 
     ## Arguments
     | Parameter | Type | Default | Description |
@@ -122,12 +90,8 @@ class PerchEnv(gym.Env):
     | `max_episode_seconds` | float | `15.0` | time limit, s, in [0.1, 600] |
     | `**task_overrides` | | | any other :class:`TaskConfig` field by name, within its range |
 
-    (*) The least ``start_distance`` keeps the vehicle clear of the board
-    with its largest start noise, at its start attitude
-    (:meth:`min_start_distance`): 0.335 m by default over the default
-    inclines (0.206 m at the ceiling, 0.333 m at the wall, 0.199 m over the
-    ground), 0.508 m with `randomize=True`, more with a larger
-    ``reset_noise_scale``, less for a vehicle turned toward the board.
+    (*) At least :meth:`min_start_distance`, the start clear of the board with
+    its largest noise: 0.335 m by default, 0.508 m with ``randomize=True``.
 
     ## Version History
     - v0: initial release.
@@ -216,7 +180,6 @@ class PerchEnv(gym.Env):
         )
         self._previous_action = np.zeros(4, dtype=np.float32)
         self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
-        self._weights = self.config.reward_weights()
         self._rules = task.make_rules(self.config)
         self._progress = np.zeros(task.PROGRESS_SIZE)  # distance to the perch point, perched time, steps
         self._terms = np.zeros(len(REWARD_TERMS))
@@ -241,23 +204,7 @@ class PerchEnv(gym.Env):
 
     def _start_noise_m(self) -> float:
         """Largest start-position noise per axis, m."""
-        extra = self.ranges.start_position_m if self.randomize else 0.0
-        return self.config.start_position_noise_m * self.config.reset_noise_scale + extra
-
-    def _reach_toward_board(self, incline_deg: float) -> float:
-        """How far the vehicle reaches from its centre of mass toward the board at the start, m.
-
-        At the start attitude (``start_attitude``: level, or turned toward the
-        plane) with its largest tilt noise: :meth:`QuadSim.reach_along`.
-        """
-        cfg = self.config
-        tilt_noise = math.sqrt(2.0) * cfg.start_tilt_noise_rad * cfg.reset_noise_scale
-        off_normal = (1.0 - cfg.start_attitude) * math.radians(incline_deg)  # body +z from plane +z
-        return self.sim.reach_along(off_normal - tilt_noise, off_normal + tilt_noise)
-
-    def _inclines_drawn(self) -> np.ndarray:
-        lo, hi = self._incline_range
-        return np.unique(np.append(np.linspace(lo, hi, 181), [lo, hi]))
+        return placement.start_noise_m(self.config, self.ranges, self.randomize)
 
     def min_start_distance(self) -> float:
         """The least ``start_distance`` this env accepts, m.
@@ -269,40 +216,14 @@ class PerchEnv(gym.Env):
         at the ceiling, 0.333 m at the wall, 0.199 m over the ground; with
         ``randomize=True`` 0.173 m more.
         """
-        noise_along_normal = math.sqrt(3.0) * self._start_noise_m()
-        reach = max(self._reach_toward_board(incline) for incline in self._inclines_drawn())
-        return START_CLEARANCE_M + noise_along_normal + reach
+        return placement.min_start_distance(
+            self.sim, self.config, self.ranges, self.randomize, self._incline_range
+        )
 
     def _check_placement(self) -> None:
-        """Reject a start that can touch the board or lie under the floor.
-
-        The start, with its largest noise, must keep the whole vehicle off the
-        board (``START_CLEARANCE_M``, see :meth:`min_start_distance`) and
-        ``MIN_START_HEIGHT_M`` above the floor, and the board must stay above
-        the floor, at every incline the env can draw.
-        """
-        cfg = self.config
-        least = self.min_start_distance()
-        if cfg.start_distance < least:
-            stated = math.ceil(least * 1000.0) / 1000.0  # rounded up: the value shown is accepted
-            raise ValueError(
-                f"start_distance must be in [{stated:.3f}, 2.5] m here, got {cfg.start_distance}: "
-                f"{START_CLEARANCE_M} m clearance, the vehicle's reach toward the board at "
-                f"start_attitude={cfg.start_attitude} and the start noise along the normal "
-                f"(reset_noise_scale={cfg.reset_noise_scale}, randomize={self.randomize}); "
-                "raise start_distance or lower reset_noise_scale"
-            )
-        lowest = MIN_START_HEIGHT_M + self._start_noise_m()
-        for incline in self._inclines_drawn():
-            start, board = self.sim.placement_clearances(incline, cfg.start_distance, self.plane_offset[2])
-            if start < lowest or board < 0.0:
-                raise ValueError(
-                    f"start_distance={cfg.start_distance} with "
-                    f"plane_offset={tuple(self.plane_offset)} "
-                    f"at incline_deg={incline:.1f} puts the start {start:.2f} m (must be >= {lowest:.2f} m "
-                    f"with its noise) or the board's edge {board:.2f} m (must be >= 0) above the floor; "
-                    "raise plane_offset[2] or shorten start_distance"
-                )
+        placement.check_placement(
+            self.sim, self.config, self.ranges, self.randomize, self._incline_range, self.plane_offset
+        )
 
     @property
     def incline_range_deg(self) -> tuple[float, float]:
@@ -459,12 +380,12 @@ class PerchEnv(gym.Env):
 
     def _physics_error_step(self):
         """The terminal transition of a diverged simulation: last good observation, crash penalty."""
-        terms = dict.fromkeys(REWARD_TERMS, 0.0)
-        terms["crash"] = self._weights["crash"] * task.cost_crash(True)
-        state = np.nan_to_num(self.sim.plane_state_vector(), nan=0.0, posinf=0.0, neginf=0.0)
+        state = self.sim.plane_state_vector()
+        reward = task.physics_error_step(self._rules, state, self._terms)
+        terms = dict(zip(REWARD_TERMS, self._terms.tolist()))
         info = self._info(state, np.zeros(4, dtype=bool), False, True, terms, physics_error=True)
         info["impact_speed_m_s"] = 0.0
-        return self._last_obs.copy(), float(terms["crash"]), True, False, info
+        return self._last_obs.copy(), float(reward), True, False, info
 
     def _end(self, obs, reward, terminated, truncated, info):
         """Remember the final transition (repeated by steps after the end) and return it."""
@@ -500,33 +421,9 @@ class PerchEnv(gym.Env):
         return obs.copy()
 
     def _info(self, state, pads, perched, crashed, terms, physics_error=False) -> dict[str, Any]:
-        sim = self.sim
         perched_time = float(self._progress[task.PERCHED_TIME])
-        info = {
-            "time_s": sim.time_s,
-            "incline_deg": sim.incline_deg,
-            "position": state[_POSITION].copy(),
-            "velocity": state[_VELOCITY].copy(),
-            "thrust_n": sim.thrust_n(),
-            "rotor_speed_rad_s": sim.rotor_speed(),
-            "proximity_gain": sim.proximity_gain(),
-            "motor_commands": sim.motor_commands(),
-            "guard_contacts": np.asarray(pads, dtype=bool).copy(),
-            "perched": bool(perched),
-            "crashed": bool(crashed),
-            "physics_error": bool(physics_error),
-            "power_w": sim.power_w(),
-            "energy_j": sim.energy_j,
-            "hover_power_w": sim.hover_power_w,
-            "wind_m_s": sim.wind_m_s(),
-            "perched_time_s": perched_time if not physics_error else 0.0,
-            "is_success": bool(
-                not crashed and not physics_error and perched_time >= self.config.hold_seconds - 1e-9
-            ),
-        }
-        for name, value in terms.items():
-            info[f"reward_{name}"] = float(value)
-        return info
+        hold = self.config.hold_seconds
+        return step_info(self.sim, state, pads, perched, crashed, terms, perched_time, hold, physics_error)
 
     # ---------------------------------------------------------------- render
     def render(self) -> np.ndarray | None:

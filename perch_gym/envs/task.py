@@ -291,6 +291,23 @@ def evaluate_step(
     return crashed, perched, truncated, reward
 
 
+@jit
+def physics_error_step(rules, state, terms):  # noqa: D417 - arrays as in evaluate_step
+    """The one rule for a step whose simulation diverged: the crash penalty and nothing else.
+
+    The env ends the episode (terminated) and keeps the last good observation;
+    here ``state``'s non-finite entries become 0 (NaN/inf never leaves the
+    env) and ``terms`` holds only the weighted crash term. Returns the reward.
+    """
+    for k in range(state.shape[0]):
+        if not np.isfinite(state[k]):
+            state[k] = 0.0
+    for k in range(terms.shape[0]):
+        terms[k] = 0.0
+    terms[_W_CRASH] = rules[0].weights[_W_CRASH] * cost_crash(True)
+    return terms[_W_CRASH]
+
+
 def start_quaternion(yaw: float, tilt: np.ndarray, toward_plane_rad: float = 0.0) -> np.ndarray:
     """Start attitude (w, x, y, z): yaw about world z, a pitch toward the plane, then a small ``tilt``.
 
