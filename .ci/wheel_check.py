@@ -12,25 +12,25 @@ import gymnasium as gym
 import numpy as np
 
 import perch_gym
-import perch_gym.baselines.minco
-import perch_gym.baselines.perch_planner
-import perch_gym.baselines.perch_problem
 import perch_gym.baselines.scripted
+import perch_gym.baselines.scripted.minco
+import perch_gym.baselines.scripted.perch_planner
+import perch_gym.baselines.scripted.perch_problem
 import perch_gym.train
-from perch_gym.baselines.episodes import run_nominal
+from perch_gym.baselines.benchmark.episodes import run_nominal
 
 site = pathlib.Path(perch_gym.__file__).resolve().parent
 for module in (
-    perch_gym.baselines.minco,
-    perch_gym.baselines.perch_problem,
-    perch_gym.baselines.perch_planner,
+    perch_gym.baselines.scripted.minco,
+    perch_gym.baselines.scripted.perch_problem,
+    perch_gym.baselines.scripted.perch_planner,
     perch_gym.baselines.scripted,
     perch_gym.train,
 ):
     if site not in pathlib.Path(module.__file__).resolve().parents:
         sys.exit(f"{module.__name__} imported from {module.__file__}, not the installed package at {site}")
-if not (site / "baselines" / "benchmark_schema.json").is_file():
-    sys.exit(f"the wheel ships no baselines/benchmark_schema.json under {site}")
+if not (site / "baselines" / "benchmark" / "benchmark_schema.json").is_file():
+    sys.exit(f"the wheel ships no baselines/benchmark/benchmark_schema.json under {site}")
 if not (site / "envs_assets" / "scene.xml").is_file():
     sys.exit(f"the wheel ships no envs_assets/scene.xml under {site}")
 for env_id in perch_gym.ENV_IDS:

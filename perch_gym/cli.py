@@ -13,9 +13,10 @@ dataset), ``curves`` (learning curves of a training run),
 ``convert-normalisation`` (SB3's pickled observation statistics of the user's
 own policies into the ``.npz`` that perch_gym reads).
 This module only parses the arguments and calls each command's module
-(``demo``, ``calibration``, ``perf``, ``baselines.planning_report``,
-``baselines.benchmark``, ``baselines.reproduce``, ``scenes``, ``train``), which writes its files under
-``--out``.
+(``tools.demo``, ``tools.calibration``, ``tools.perf``, ``tools.scenes``,
+``baselines.benchmark.planning_report``, ``baselines.benchmark.runner``,
+``baselines.benchmark.reproduce``, ``baselines.benchmark.dataset``, ``train``),
+which writes its files under ``--out``.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def _check_size(args: argparse.Namespace) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Fly the demo and write its outputs (and a video)."""
-    from perch_gym import demo
+    from perch_gym.tools import demo
 
     check_option("--incline", args.incline, 0.0, 180.0)
     check_option("--seconds", args.seconds, 0.1, 600.0)
@@ -68,14 +69,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_perf(args: argparse.Namespace) -> int:
     """Measure throughput, MINCO planning and MPC solve times in one run."""
-    from perch_gym import perf
+    from perch_gym.tools import perf
 
     check_option("--steps", args.steps, 1, 10_000_000, integer=True)
     check_option("--repeats", args.repeats, 1, 1000, integer=True)
     check_option("--plan-repeats", args.plan_repeats, 1, 10_000, integer=True)
     with _progress(perf.PROGRESS_TICKS, "perf") as bar:
         results = perf.run(n_steps=args.steps, repeats=args.repeats, progress=bar)
-    from perch_gym.baselines.planning_report import mpc_timings, planning_timings
+    from perch_gym.baselines.benchmark.planning_report import mpc_timings, planning_timings
 
     results["planning_ms"] = planning_timings(repeats=args.plan_repeats)
     results["mpc_ms"] = mpc_timings()
@@ -87,7 +88,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plot MINCO plans for the paper's three example planes."""
-    from perch_gym.baselines.planning_report import write_case_plots
+    from perch_gym.baselines.benchmark.planning_report import write_case_plots
 
     for path in write_case_plots(Path(args.out)):
         print(f"wrote {path}")
@@ -96,7 +97,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_scenes(args: argparse.Namespace) -> int:
     """Render the ceiling, wall and ground scenes."""
-    from perch_gym.scenes import write_scene_pictures
+    from perch_gym.tools.scenes import write_scene_pictures
 
     _check_size(args)
     for path in write_scene_pictures(Path(args.out), width=args.width, height=args.height):
@@ -108,7 +109,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     """Fit the vehicle's estimates to the paper's (or a CSV's) perching measurements."""
     import numpy as np
 
-    from perch_gym import calibration
+    from perch_gym.tools import calibration
 
     if args.gap_mm is not None:
         check_option("--gap-mm", args.gap_mm, 5.0, 50.0)  # the vehicle's guard_gap_m range, in mm
@@ -144,21 +145,21 @@ def cmd_imitate(args: argparse.Namespace) -> int:
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
     """Evaluate the policies at every incline and condition (exit 2 if a policy file failed)."""
-    from perch_gym.baselines.benchmark import main as benchmark_main
+    from perch_gym.baselines.benchmark.runner import main as benchmark_main
 
     return benchmark_main(args)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run the paper's experiments with the scripted pipeline."""
-    from perch_gym.baselines.reproduce import main as reproduce_main
+    from perch_gym.baselines.benchmark.reproduce import main as reproduce_main
 
     return reproduce_main(args)
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
     """Fly the scripted pipeline into a Minari dataset (exit 2 on a bad argument)."""
-    from perch_gym.baselines.dataset import main as dataset_main
+    from perch_gym.baselines.benchmark.dataset import main as dataset_main
 
     return dataset_main(args)
 
@@ -190,7 +191,7 @@ def _add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
     """``perch-gym benchmark``'s arguments, defined once beside the benchmark."""
-    from perch_gym.baselines.benchmark import add_arguments
+    from perch_gym.baselines.benchmark.runner import add_arguments
 
     add_arguments(parser)
 
@@ -210,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
         "reproduce",
         help="the paper's experiments (Figs. 5, 6, 8, 9, 11 and its numbers) with the scripted pipeline",
     )
-    from perch_gym.baselines.reproduce import add_arguments as add_reproduce_arguments
+    from perch_gym.baselines.benchmark.reproduce import add_arguments as add_reproduce_arguments
 
     add_reproduce_arguments(reproduce)
     reproduce.set_defaults(func=cmd_reproduce)
@@ -270,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     imitate.set_defaults(func=cmd_imitate)
 
     dataset = sub.add_parser("dataset", help="the scripted pipeline's perches as a Minari dataset")
-    from perch_gym.baselines.dataset import add_arguments as add_dataset_arguments
+    from perch_gym.baselines.benchmark.dataset import add_arguments as add_dataset_arguments
 
     add_dataset_arguments(dataset)
     dataset.set_defaults(func=cmd_dataset)

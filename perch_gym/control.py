@@ -3,7 +3,7 @@
 Outer (Python, control rate): position/velocity -> acceleration -> (signed
 thrust, attitude), choosing between the normal-attitude/positive-thrust and the
 reversed-attitude/negative-thrust solution by the one rule ``thrust_sign``
-(also used by ``perch_gym.baselines.flatness``): the solution closer to the
+(also used by ``perch_gym.baselines.scripted.flatness``): the solution closer to the
 current attitude (paper Sec. II-A-2). Inner (compiled, physics rate): attitude ->
 body rates -> torques -> mixer -> motor commands, used by the ``attitude``
 and ``rates`` action types of the env.

@@ -204,7 +204,7 @@ class RandomizationRanges:
 
 
 # Plausible ranges of the estimated constants that ``perch-gym calibrate`` fits
-# (its bounds): (low, high, source). perch_gym.calibration reports which bound a
+# (its bounds): (low, high, source). perch_gym.tools.calibration reports which bound a
 # fit pressed against.
 PLAUSIBLE_RANGES: dict[str, tuple[float, float, str]] = {
     "thrust_curve": (0.0, 1.0, "PX4 THR_MDL_FAC: 0 thrust-linear .. 1 quadratic (motor_params.c)"),

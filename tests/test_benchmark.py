@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.baselines import aggregate, benchmark, metrics
-from perch_gym.baselines.benchmark import BenchmarkConfig, run_benchmark
-from perch_gym.baselines.benchmark_report import SCHEMA_PATH
-from perch_gym.baselines.episodes import EpisodeTask, run_task
+from perch_gym.baselines.benchmark import BenchmarkConfig, aggregate, metrics, run_benchmark
+from perch_gym.baselines.benchmark import runner as benchmark
+from perch_gym.baselines.benchmark.episodes import EpisodeTask, run_task
+from perch_gym.baselines.benchmark.report import SCHEMA_PATH
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
 from perch_gym.hover import HoverController
 
@@ -239,7 +239,7 @@ def test_same_seed_same_results_across_worker_counts_and_resume_recomputes_nothi
 def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tmp_path, capsys, monkeypatch):
     from perch_gym.cli import main
 
-    # the scripted policy as it is before baselines/scripted.py lands (and whenever it fails to import)
+    # the scripted policy as it is before baselines/scripted/policy.py lands (and whenever it fails to import)
     monkeypatch.setattr(benchmark, "SCRIPTED_SOURCE", "perch_gym.baselines.no_such_module:Scripted")
     corrupt = tmp_path / "ppo_corrupt.zip"
     corrupt.write_bytes(b"not a zip at all")

@@ -19,9 +19,9 @@ import json
 import numpy as np
 import pytest
 
-from perch_gym import calibration
 from perch_gym.params import PLAUSIBLE_RANGES, VehicleParams, apply_overrides
 from perch_gym.sim import QuadSim
+from perch_gym.tools import calibration
 
 HOVER_W = 517.0
 

@@ -86,7 +86,7 @@ def test_perf_runs_and_reports_ratios(tmp_path):
 
 def test_perf_outputs_from_results(tmp_path):
     """perf.write_perf_outputs writes the table and plot of a results dict (no benchmark run)."""
-    from perch_gym import perf
+    from perch_gym.tools import perf
 
     results = {
         "raw_mj_step_per_s": 40000.0,

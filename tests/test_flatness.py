@@ -1,4 +1,4 @@
-"""Tests for perch_gym.baselines.flatness: round trips, both thrust signs, body rates."""
+"""Tests for perch_gym.baselines.scripted.flatness: round trips, both thrust signs, body rates."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from perch_gym import control
-from perch_gym.baselines import flatness
+from perch_gym.baselines.scripted import flatness
 from perch_gym.params import GRAVITY
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import perch_gym  # noqa: F401
-from perch_gym.baselines import gust
+from perch_gym.baselines.benchmark import gust
 from perch_gym.params import TurbulenceParams
 
 CEILING = "perch_gym/PerchCeiling-v0"
@@ -61,7 +61,7 @@ def test_the_steady_hover_gust_is_the_uniform_wind_of_before():
 def test_reproduce_rejects_a_bad_gust_turbulence_before_any_work(values, name, tmp_path):
     import argparse
 
-    from perch_gym.baselines import reproduce
+    from perch_gym.baselines.benchmark import reproduce
 
     args = argparse.Namespace(
         out=str(tmp_path / "out"), seed=0, gust_seconds=5.0, gust_turbulence=list(values)
@@ -72,7 +72,7 @@ def test_reproduce_rejects_a_bad_gust_turbulence_before_any_work(values, name, t
 
 
 def test_reproduce_gust_experiment_flies_the_turbulent_gust():
-    from perch_gym.baselines import reproduce
+    from perch_gym.baselines.benchmark import reproduce
 
     steady = reproduce.gust_experiment(0, 3.0)
     turbulent = reproduce.gust_experiment(0, 3.0, TURBULENT)

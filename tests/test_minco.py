@@ -1,4 +1,4 @@
-"""Tests for perch_gym.baselines.minco: MINCO algebra, effort, gradients and grid sampling."""
+"""Tests for perch_gym.baselines.scripted.minco: MINCO algebra, effort, gradients and grid sampling."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.baselines.minco import MincoTrajectory, check_state, grid_tables
+from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables
 from tests.gradcheck import assert_gradient, central_difference
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.baselines.mpc import MpcConfig, PerchMpc, discrete_model, input_attitude
+from perch_gym.baselines.scripted.mpc import MpcConfig, PerchMpc, discrete_model, input_attitude
 from perch_gym.params import GRAVITY
 
 TOL = 2e-3  # OSQP at eps 1e-4 on inputs of ~10 m/s^2: constraints hold to a few 1e-3

@@ -1,4 +1,7 @@
-"""Tests for perch_gym.baselines.perch_planner: objective gradients and the paper's perching plans."""
+"""Tests for perch_gym.baselines.scripted.perch_planner.
+
+Objective gradients and the paper's perching plans.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.baselines import flatness
-from perch_gym.baselines.minco import MincoTrajectory
-from perch_gym.baselines.perch_planner import PerchPlan, PerchPlanner, PlannerConfig
-from perch_gym.baselines.perch_problem import PerchProblem
+from perch_gym.baselines.scripted import flatness
+from perch_gym.baselines.scripted.minco import MincoTrajectory
+from perch_gym.baselines.scripted.perch_planner import PerchPlan, PerchPlanner, PlannerConfig
+from perch_gym.baselines.scripted.perch_problem import PerchProblem
 from perch_gym.params import GRAVITY
 from tests.gradcheck import assert_gradient, central_difference
 

@@ -1,4 +1,4 @@
-"""Tests for perch_gym.baselines.perch_problem: plane frame, geometry, cases and limits."""
+"""Tests for perch_gym.baselines.scripted.perch_problem: plane frame, geometry, cases and limits."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.baselines.perch_problem import PerchLimits, PerchProblem
+from perch_gym.baselines.scripted.perch_problem import PerchLimits, PerchProblem
 from perch_gym.frames import plane_rotation
 from perch_gym.params import GRAVITY
 

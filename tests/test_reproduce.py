@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from perch_gym.baselines import reproduce
+from perch_gym.baselines.benchmark import reproduce
 
 
 @pytest.fixture(scope="module")

@@ -14,8 +14,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 PARENT = """
-from perch_gym.baselines.backends import run_tasks
-from perch_gym.baselines.episodes import EpisodeTask
+from perch_gym.baselines.benchmark.backends import run_tasks
+from perch_gym.baselines.benchmark.episodes import EpisodeTask
 tasks = [
     EpisodeTask("sleepy", "tests.helpers:SleepingPolicy", "rates", 0.0, "nominal", i, i, randomize=False)
     for i in range(4)

@@ -12,8 +12,8 @@ pieces; s = 4: minimum snap, degree-7 pieces) with its closed-form control
 effort, the adjoint solve that chains a cost's partial gradients through the
 MINCO map (:class:`MincoGradient`) and the uniform-grid sampling an
 optimiser's penalties use. This module knows nothing of perching: the problem
-and its planner live in :mod:`perch_gym.baselines.perch_problem` and
-:mod:`perch_gym.baselines.perch_planner`.
+and its planner live in :mod:`perch_gym.baselines.scripted.perch_problem` and
+:mod:`perch_gym.baselines.scripted.perch_planner`.
 
 Array conventions: states and waypoints are column-stacked, ``(3, s)`` and
 ``(3, N - 1)``; sampled values are row-stacked, ``(n, 3)`` (or ``(3,)`` for a

@@ -1,13 +1,13 @@
 """The perching-trajectory planner: a MINCO trajectory optimised for a perching problem (paper Sec. II-B-1).
 
-:class:`PerchPlanner` solves a :class:`~perch_gym.baselines.perch_problem.PerchProblem`:
+:class:`PerchPlanner` solves a :class:`~perch_gym.baselines.scripted.perch_problem.PerchProblem`:
 L-BFGS-B over the interior waypoints, (mapped) durations and free terminal
-quantities of a :class:`~perch_gym.baselines.minco.MincoTrajectory`, with the
+quantities of a :class:`~perch_gym.baselines.scripted.minco.MincoTrajectory`, with the
 speed, thrust, tilt-rate and surface-clearance limits as penalties sampled
 along each piece. :class:`PerchPlan` is the result, with its flatness-derived
 references for the tracking controller; :func:`plan_perch` plans once.
 
-Array conventions are those of :mod:`perch_gym.baselines.minco`.
+Array conventions are those of :mod:`perch_gym.baselines.scripted.minco`.
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize
 
-from perch_gym.baselines import flatness
-from perch_gym.baselines.minco import MincoTrajectory, check_state, grid_tables
-from perch_gym.baselines.perch_problem import PerchProblem
+from perch_gym.baselines.scripted import flatness
+from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables
+from perch_gym.baselines.scripted.perch_problem import PerchProblem
 from perch_gym.params import GRAVITY
 
 _E_Z = np.array([0.0, 0.0, 1.0])
@@ -180,7 +180,7 @@ class PerchPlan:
             ``quaternion`` ``t.shape + (4,)``. In case c the plan uses the
             reversed solution throughout (negative thrust, body +z along
             ``-(a + g e_z)``); the tracking controller's two-solution choice
-            (:func:`perch_gym.baselines.flatness.closest_solution`) decides when to flip.
+            (:func:`perch_gym.baselines.scripted.flatness.closest_solution`) decides when to flip.
 
         """
         times = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)

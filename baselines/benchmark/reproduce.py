@@ -27,9 +27,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from perch_gym.baselines import gust
-from perch_gym.baselines.episodes import run_nominal
-from perch_gym.baselines.metrics import perched_power_w, tilt_time_s, time_to_perch_s
+from perch_gym.baselines.benchmark import gust
+from perch_gym.baselines.benchmark.episodes import run_nominal
+from perch_gym.baselines.benchmark.metrics import perched_power_w, tilt_time_s, time_to_perch_s
 from perch_gym.baselines.scripted import ScriptedPerchPolicy
 from perch_gym.cascade import plane_roll_pitch
 from perch_gym.envs.episode_wind import INTENSITY_RANGE, LENGTH_RANGE_M

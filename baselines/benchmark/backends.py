@@ -18,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from typing import Any
 
-from perch_gym.baselines.episodes import EpisodeTask, run_task
+from perch_gym.baselines.benchmark.episodes import EpisodeTask, run_task
 
 BACKENDS = ("local", "ray")
 OnResult = Callable[[EpisodeTask, "dict[str, Any] | None", "str | None"], None]

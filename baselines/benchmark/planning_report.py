@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.baselines import flatness
-from perch_gym.baselines.perch_planner import PerchPlan, PerchPlanner, PlannerConfig
-from perch_gym.baselines.perch_problem import PerchProblem
+from perch_gym.baselines.scripted import flatness
+from perch_gym.baselines.scripted.perch_planner import PerchPlan, PerchPlanner, PlannerConfig
+from perch_gym.baselines.scripted.perch_problem import PerchProblem
 
 PAPER_INCLINES_DEG = (90.0, 45.0, 135.0)
 # Size of the start perturbation for warm-started re-plans, m (per axis).
@@ -181,7 +181,7 @@ def mpc_timings(
     """
     import gymnasium as gym
 
-    from perch_gym.baselines.episodes import run_nominal
+    from perch_gym.baselines.benchmark.episodes import run_nominal
     from perch_gym.baselines.scripted import ScriptedPerchPolicy
 
     times, infeasible = [], 0

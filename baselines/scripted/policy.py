@@ -5,20 +5,20 @@ through SB3's ``predict``, so ``evaluate_policy`` and the benchmark treat it
 like a trained model. Per episode it runs these phases:
 
 1. ``flip`` (only where the trajectory flies reversed thrust, inclines above
-   :data:`~perch_gym.baselines.perch_problem.REVERSED_TRAJECTORY_ABOVE_DEG`):
+   :data:`~perch_gym.baselines.scripted.perch_problem.REVERSED_TRAJECTORY_ABOVE_DEG`):
    a half turn about plane x toward the board into reversed-thrust hover —
    the paper's upside-down solution, which the planner's reversed-thrust
    plan starts from;
 2. ``trajectory``: a MINCO perching trajectory
-   (:mod:`perch_gym.baselines.perch_planner`), planned once from the current
+   (:mod:`perch_gym.baselines.scripted.perch_planner`), planned once from the current
    state and tracked with its feed-forward acceleration and body rates;
-3. ``mpc``: the perching adjustment (:mod:`perch_gym.baselines.mpc`) with the
+3. ``mpc``: the perching adjustment (:mod:`perch_gym.baselines.scripted.mpc`) with the
    case's thrust sign: positive in case (b), reversed in (a) (positive after
    a reversed trajectory, see below) — and in (c),
    where the paper has no MPC: it brings the vehicle from the trajectory's
    standoff to the plane the same way;
 4. ``throttle``: from the first pad contact, the throttle search of
-   :mod:`perch_gym.baselines.throttle` with zero rate commands.
+   :mod:`perch_gym.baselines.scripted.throttle` with zero rate commands.
 
 Cases come from the incline alone (:attr:`PerchProblem.case`, 60 and 120 deg);
 the plan is made in a frame that turns with the plane, so plane yaw and offset
@@ -41,10 +41,14 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.baselines.mpc import MpcConfig, PerchMpc
-from perch_gym.baselines.perch_planner import PerchPlan, PlannerConfig, plan_perch
-from perch_gym.baselines.perch_problem import REVERSED_TRAJECTORY_ABOVE_DEG, PerchLimits, PerchProblem
-from perch_gym.baselines.throttle import ThrottleConfig, ThrottleController
+from perch_gym.baselines.scripted.mpc import MpcConfig, PerchMpc
+from perch_gym.baselines.scripted.perch_planner import PerchPlan, PlannerConfig, plan_perch
+from perch_gym.baselines.scripted.perch_problem import (
+    REVERSED_TRAJECTORY_ABOVE_DEG,
+    PerchLimits,
+    PerchProblem,
+)
+from perch_gym.baselines.scripted.throttle import ThrottleConfig, ThrottleController
 from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
 from perch_gym.frames import plane_rotation, up_in_plane_from

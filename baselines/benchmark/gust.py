@@ -8,7 +8,7 @@ horizontal direction that lies in the plane at every incline — so that it
 shears the perched vehicle along the surface, as a fan beside the board
 would, and pushes the hovering one sideways. The RMSE is that of the
 plane-frame position about its mean over the window
-(:func:`perch_gym.baselines.metrics.position_rmse_m`).
+(:func:`perch_gym.baselines.benchmark.metrics.position_rmse_m`).
 
 With ``turbulence`` (a :class:`~perch_gym.params.TurbulenceParams`) the gust
 is that wind plus Dryden turbulence about it, one value per control step
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.baselines.metrics import position_rmse_m
+from perch_gym.baselines.benchmark.metrics import position_rmse_m
 from perch_gym.envs.episode_wind import spawn_generator
 from perch_gym.hover import HoverController
 from perch_gym.params import TurbulenceParams

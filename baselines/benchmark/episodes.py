@@ -21,8 +21,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from perch_gym.baselines import gust
-from perch_gym.baselines.metrics import Trace, decimated_path, episode_metrics
+from perch_gym.baselines.benchmark import gust
+from perch_gym.baselines.benchmark.metrics import Trace, decimated_path, episode_metrics
 
 SCRIPTED = "scripted"
 SCRIPTED_SOURCE = "perch_gym.baselines.scripted:ScriptedPerchPolicy"

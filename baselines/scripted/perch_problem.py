@@ -5,7 +5,7 @@ hover in front of a plane of incline alpha to a point near it with the thrust
 direction parallel to the plane normal (positive thrust up to 120 deg, cases
 a and b; reversed thrust beyond, case c). :class:`PerchLimits` holds the speed,
 thrust and tilt-rate limits along the way. The problem only states what is
-wanted; :mod:`perch_gym.baselines.perch_planner` solves it.
+wanted; :mod:`perch_gym.baselines.scripted.perch_planner` solves it.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from perch_gym.baselines.aggregate import (
+from perch_gym.baselines.benchmark.aggregate import (
     GUST_METRICS,
     NOMINAL_METRICS,
     across_inclines,
@@ -27,7 +27,7 @@ from perch_gym.baselines.aggregate import (
     generalisation_matrix,
     group_episodes,
 )
-from perch_gym.baselines.episodes import HOVER_REFERENCE
+from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
 from perch_gym.results import markdown_table, write_json_atomic, write_text_atomic
 
 SCHEMA_PATH = Path(__file__).with_name("benchmark_schema.json")
@@ -278,7 +278,7 @@ def console_summary(outcome: Any) -> str:
 
 def write_report(config: Any, outcome: Any) -> list[Path]:
     """Write every output under ``config.out``; return their paths."""
-    from perch_gym.baselines.benchmark_figures import write_figures
+    from perch_gym.baselines.benchmark.figures import write_figures
 
     out = Path(config.out)
     results = build_results(config, outcome)

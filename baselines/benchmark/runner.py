@@ -1,10 +1,10 @@
 """``perch-gym benchmark``: every policy at every incline and condition, cached per episode.
 
 The runner resolves the policies (``scripted``, shipped names, paths to SB3
-zips), turns the request into :class:`~perch_gym.baselines.episodes.EpisodeTask`
+zips), turns the request into :class:`~perch_gym.baselines.benchmark.episodes.EpisodeTask`
 objects each seeded from (seed, policy, incline, condition, episode index),
 runs the ones not cached under ``--out/episodes`` on the chosen backend, and
-hands everything to :mod:`perch_gym.baselines.benchmark_report`. A policy that
+hands everything to :mod:`perch_gym.baselines.benchmark.report`. A policy that
 cannot be loaded gives an error naming its file in the results and on stderr;
 the others are still run and written, and the command exits with status 2.
 A scripted policy that is not installed is reported as not available.
@@ -25,9 +25,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from perch_gym.baselines import gust
-from perch_gym.baselines.backends import BACKENDS, run_tasks
-from perch_gym.baselines.episodes import (
+from perch_gym.baselines.benchmark import gust
+from perch_gym.baselines.benchmark.backends import BACKENDS, run_tasks
+from perch_gym.baselines.benchmark.episodes import (
     HOVER_REFERENCE,
     SCRIPTED,
     SCRIPTED_SOURCE,
@@ -263,7 +263,7 @@ def run_benchmark(config: BenchmarkConfig, progress: bool = True) -> RunOutcome:
     """Run (or resume) the benchmark and write its outputs under ``config.out``."""
     from tqdm import tqdm
 
-    from perch_gym.baselines.benchmark_report import write_report
+    from perch_gym.baselines.benchmark.report import write_report
 
     config.check()
     start = time.perf_counter()
@@ -381,7 +381,7 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
 
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark from parsed options; print the tables; 2 if a policy could not be loaded."""
-    from perch_gym.baselines.benchmark_report import console_summary
+    from perch_gym.baselines.benchmark.report import console_summary
 
     outcome = run_benchmark(config_from_args(args), progress=sys.stderr.isatty())
     print(console_summary(outcome))

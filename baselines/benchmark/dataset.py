@@ -63,7 +63,9 @@ MAX_SEED = 10_000
 SEED_BASE = 2_000_000
 FLUSH_EVERY = 100  # episodes held in memory before they are written
 ALGORITHM_NAME = "perch_gym scripted pipeline (MINCO trajectory, MPC on OSQP, throttle search)"
-CODE_REFERENCE = "perch_gym {version}: modules perch_gym.baselines.dataset and perch_gym.baselines.scripted"
+CODE_REFERENCE = (
+    "perch_gym {version}: modules perch_gym.baselines.benchmark.dataset and perch_gym.baselines.scripted"
+)
 
 
 @dataclass(frozen=True)

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.baselines.aggregate import group_episodes
-from perch_gym.baselines.episodes import HOVER_REFERENCE
+from perch_gym.baselines.benchmark.aggregate import group_episodes
+from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
 from perch_gym.results import save_figure_atomic
 
 

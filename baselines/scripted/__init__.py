@@ -1,0 +1,13 @@
+"""The paper's scripted perching pipeline (Sec. II-B): trajectory, MPC, throttle control.
+
+- :mod:`.minco`, :mod:`.perch_problem`, :mod:`.perch_planner`,
+  :mod:`.flatness`: the MINCO perching trajectory and its references;
+- :mod:`.mpc`: the perching-adjustment MPC on OSQP;
+- :mod:`.throttle`: throttle control once the guards touch the plane;
+- :mod:`.policy`: the phases strung together as
+  :class:`ScriptedPerchPolicy`, exported here.
+"""
+
+from perch_gym.baselines.scripted.policy import ScriptedConfig, ScriptedPerchPolicy
+
+__all__ = ["ScriptedConfig", "ScriptedPerchPolicy"]
