@@ -13,7 +13,7 @@ dataset), ``curves`` (learning curves of a training run),
 ``convert-normalisation`` (SB3's pickled observation statistics of the user's
 own policies into the ``.npz`` that perch_gym reads).
 This module only parses the arguments and calls each command's module
-(``tools.demo``, ``tools.calibration``, ``tools.perf``, ``tools.scenes``,
+(``tools.demo``, ``tools.calibration``, ``tools.perf``, ``tools.scene_pictures``,
 ``baselines.benchmark.planning_report``, ``baselines.benchmark.runner``,
 ``baselines.benchmark.reproduce``, ``baselines.benchmark.dataset``, ``train``),
 which writes its files under ``--out``.
@@ -97,7 +97,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_scenes(args: argparse.Namespace) -> int:
     """Render the ceiling, wall and ground scenes."""
-    from perch_gym.tools.scenes import write_scene_pictures
+    from perch_gym.tools.scene_pictures import write_scene_pictures
 
     _check_size(args)
     for path in write_scene_pictures(Path(args.out), width=args.width, height=args.height):

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.results import write_bytes_atomic
+from perch_gym.atomic_files import write_bytes_atomic
 
 SUFFIX = ".vecnormalize.npz"
 LEGACY_SUFFIX = ".vecnormalize.pkl"

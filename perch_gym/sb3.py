@@ -1,4 +1,4 @@
-"""Stable-Baselines3 over the batched env: :class:`PerchVecEnv` and :func:`make_vec_env`.
+"""Stable-Baselines3 over the batched env: :class:`PerchVecEnv` and :func:`make_perch_vec_env`.
 
 SB3's ``VecEnv`` contract on top of :class:`perch_gym.vector.PerchVectorEnv`:
 ``dones`` = terminated or truncated, a list of per-vehicle info dicts with
@@ -98,10 +98,13 @@ def _per_vehicle(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     return [{k: info[k][i] for k in keys} for i in range(num_envs)]
 
 
-def make_vec_env(
+def make_perch_vec_env(
     env_id: str, n_envs: int = 8, seed: int | None = None, num_threads: int | None = None, **kwargs: Any
 ) -> PerchVecEnv:
     """An SB3 ``VecEnv`` of ``n_envs`` vehicles of a registered perch_gym id.
+
+    Not SB3's ``make_vec_env`` (which builds one process or one ``gym.Env``
+    per vehicle): every vehicle steps in one compiled call.
 
     Args:
         env_id: a perch_gym id (its registered kwargs, e.g. the incline, apply).
@@ -121,4 +124,4 @@ def make_vec_env(
     return venv
 
 
-__all__ = ["PerchVecEnv", "make_vec_env"]
+__all__ = ["PerchVecEnv", "make_perch_vec_env"]

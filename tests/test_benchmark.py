@@ -308,10 +308,10 @@ def test_a_wrong_algorithm_file_is_named_and_the_good_policy_is_written(tmp_path
 
     from perch_gym.cli import main
     from perch_gym.policies import POLICY_DIR
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
 
     a2c = tmp_path / "ppo_really_a2c.zip"  # named like a PPO file
-    sb3.A2C("MlpPolicy", make_vec_env("perch_gym/PerchCeiling-v0", n_envs=1, num_threads=1)).save(a2c)
+    sb3.A2C("MlpPolicy", make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=1, num_threads=1)).save(a2c)
     carded = tmp_path / "sac_carded.zip"
     shutil.copy(POLICY_DIR / "sac_PerchCeiling-v0.zip", carded)
     card = json.loads((POLICY_DIR / "sac_PerchCeiling-v0.json").read_text())

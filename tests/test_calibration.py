@@ -131,7 +131,7 @@ def test_fitter_recovers_known_esc_curve_and_no_load_loss(tmp_path):
     truth = apply_overrides(VehicleParams(), {"thrust_curve": 0.3, "no_load_power_w": 25.0})
     made = QuadSim(truth)
     hover_command, _ = calibration.hover_throttle(made)
-    search = calibration.throttle_search(made, 0.0, hover_command)
+    search = calibration.stepped_throttle_search(made, 0.0, hover_command)
     _write_csv(tmp_path / "m.csv", [(0.0, search.perch_power_w, None)], hover_command)
     from perch_gym.cli import main
 

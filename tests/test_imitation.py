@@ -49,9 +49,9 @@ def test_labels_are_the_pipelines_actions_on_the_visited_states():
 def test_fit_brings_the_mean_action_onto_the_labels(tmp_path):
     import stable_baselines3 as sb3
 
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
 
-    venv = make_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
+    venv = make_perch_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
     model = sb3.PPO("MlpPolicy", venv, device="cpu", seed=0, policy_kwargs={"net_arch": [64, 64]})
     rng = np.random.default_rng(0)
     observations = rng.normal(size=(2000, 32)).astype(np.float32)
@@ -66,9 +66,9 @@ def test_fit_brings_the_mean_action_onto_the_labels(tmp_path):
 def test_weighted_fit_lands_on_the_weighted_mean_of_conflicting_labels():
     import stable_baselines3 as sb3
 
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
 
-    venv = make_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
+    venv = make_perch_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
     model = sb3.PPO("MlpPolicy", venv, device="cpu", seed=0, policy_kwargs={"net_arch": [64, 64]})
     # One observation labelled 0.6 (weight 1) and -0.4 (weight 0.25): the weighted least-squares
     # answer is (1 * 0.6 + 0.25 * -0.4) / 1.25 = 0.4; unweighted it would be 0.1.

@@ -87,9 +87,9 @@ def test_the_shipped_statistics_files_hold_the_pickles_numbers(tmp_path):
     """The conversion reads back bit for bit (checked against a fresh pickle of known numbers)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
 
-    venv = VecNormalize(make_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0, num_threads=1))
+    venv = VecNormalize(make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0, num_threads=1))
     rng = np.random.default_rng(0)
     venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = rng.normal(size=32), rng.random(32), 123.25
     venv.ret_rms.mean, venv.ret_rms.var, venv.clip_obs = np.float64(-0.5), np.float64(2.5), 7.0

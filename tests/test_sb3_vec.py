@@ -13,12 +13,12 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
-from perch_gym.sb3 import PerchVecEnv, make_vec_env  # noqa: E402
+from perch_gym.sb3 import PerchVecEnv, make_perch_vec_env  # noqa: E402
 
 
 def test_matches_sb3s_dummy_vec_env_step_for_step():
     kwargs = dict(action_type="attitude", max_episode_seconds=0.3)
-    ours = make_vec_env("perch_gym/PerchWall-v0", n_envs=3, seed=5, **kwargs)
+    ours = make_perch_vec_env("perch_gym/PerchWall-v0", n_envs=3, seed=5, **kwargs)
     theirs = DummyVecEnv([lambda: gym.make("perch_gym/PerchWall-v0", **kwargs) for _ in range(3)])
     theirs.seed(5)
     np.testing.assert_allclose(ours.reset(), theirs.reset(), atol=1e-9)
@@ -41,7 +41,7 @@ def test_matches_sb3s_dummy_vec_env_step_for_step():
 
 
 def test_attributes_methods_and_seed():
-    venv = make_vec_env("perch_gym/PerchCeiling-v0", n_envs=2)
+    venv = make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=2)
     assert isinstance(venv, PerchVecEnv) and venv.num_envs == 2
     assert venv.get_attr("action_type") == ["rates", "rates"]
     assert venv.env_method("_start_noise_m", indices=[1]) == [venv.vector_env.envs[1]._start_noise_m()]
@@ -51,12 +51,14 @@ def test_attributes_methods_and_seed():
     venv.seed(3)
     np.testing.assert_array_equal(first, venv.reset())
     with pytest.raises(ValueError, match="perch_gym id"):
-        make_vec_env("CartPole-v1", n_envs=2)
+        make_perch_vec_env("CartPole-v1", n_envs=2)
     venv.close()
 
 
 def test_ppo_with_vec_normalize_trains_on_it(tmp_path):
-    venv = VecNormalize(make_vec_env("perch_gym/PerchCeiling-v0", n_envs=4, seed=0, action_type="attitude"))
+    venv = VecNormalize(
+        make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=4, seed=0, action_type="attitude")
+    )
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=256)
     assert model.num_timesteps == 256

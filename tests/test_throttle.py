@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from perch_gym.baselines.scripted.throttle import ThrottleConfig, ThrottleController
+from perch_gym.baselines.scripted.throttle_ramp import ThrottleConfig, ThrottleController
 
 DT = 0.01
 HOVER = 0.5

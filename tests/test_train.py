@@ -183,10 +183,10 @@ def test_rl_zoo3_trains_from_the_shipped_hyperparameter_file(tmp_path):
 def test_curriculum_promotes_on_the_training_success_rate(tmp_path):
     import stable_baselines3 as sb3
 
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
     from perch_gym.train.curriculum import Curriculum, CurriculumCallback
 
-    venv = make_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0, num_threads=1)
+    venv = make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0, num_threads=1)
     from stable_baselines3.common.logger import Logger
 
     model = sb3.PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu")
@@ -259,9 +259,9 @@ def test_warm_start_and_curriculum_from_the_cli(tmp_path):
         return torch.cat([p.flatten() for p in sb3.PPO.load(path, device="cpu").policy.parameters()])
 
     def fresh():
-        from perch_gym.sb3 import make_vec_env
+        from perch_gym.sb3 import make_perch_vec_env
 
-        venv = make_vec_env(
+        venv = make_perch_vec_env(
             "perch_gym/PerchCeiling-v0", n_envs=2, seed=3, num_threads=1, action_type="attitude"
         )
         return torch.cat(
@@ -325,7 +325,7 @@ class _ConstantModel:
 
 @pytest.mark.parametrize(("collective", "promoted"), [(-0.2, True), (0.0, False)])
 def test_curriculum_promotes_on_deterministic_episodes_from_the_stage_start(tmp_path, collective, promoted):
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
     from perch_gym.train.curriculum import Curriculum, CurriculumCallback
 
     # Upside down 0.2 m over the ground, a steady reverse collective of 0.2 settles onto the
@@ -336,7 +336,7 @@ def test_curriculum_promotes_on_deterministic_episodes_from_the_stage_start(tmp_
     )
     curriculum = Curriculum(stages, promote_at=0.5, promote_on="evaluation", eval_episodes=2, eval_every=100)
     env_kwargs = {"action_type": "attitude", "max_episode_seconds": 3.0, "hold_seconds": 1.0}
-    venv = make_vec_env("perch_gym/PerchGround-v0", n_envs=2, seed=0, num_threads=1, **env_kwargs)
+    venv = make_perch_vec_env("perch_gym/PerchGround-v0", n_envs=2, seed=0, num_threads=1, **env_kwargs)
     model = _ConstantModel(venv, [collective, 0.0, 0.0, 0.0])
     callback = CurriculumCallback(
         curriculum, tmp_path / "c.csv", clock=lambda: 0.0, env_id="perch_gym/PerchGround-v0",

@@ -30,7 +30,7 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.results import current_umask, write_bytes_atomic
+from perch_gym.atomic_files import current_umask, write_bytes_atomic
 
 FOLDER = "checkpoints"
 MANIFEST = "manifest.json"

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from perch_gym.results import write_json_atomic, write_text_atomic
+from perch_gym.atomic_files import write_json_atomic, write_text_atomic
 from perch_gym.validation import UsageError, check_option
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -364,8 +364,8 @@ def read_inputs(args: argparse.Namespace) -> tuple:
 
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Run (or resume) one training run; return its card."""
+    from perch_gym.atomic_files import write_bytes_atomic
     from perch_gym.normalisation import Normalisation
-    from perch_gym.results import write_bytes_atomic
 
     out = Path(args.out)
     hyperparams, elapsed_before, checkpoint, state, demonstration_loss, curriculum, init = read_inputs(args)
@@ -389,11 +389,11 @@ def _make_envs(args: argparse.Namespace) -> tuple[Any, Any]:
     """The training env and the evaluation env (seeds apart from the training ones)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
 
-    venv = VecMonitor(make_vec_env(args.env, n_envs=args.n_envs, seed=args.seed, **args.env_kwargs))
+    venv = VecMonitor(make_perch_vec_env(args.env, n_envs=args.n_envs, seed=args.seed, **args.env_kwargs))
     eval_venv = VecMonitor(
-        make_vec_env(args.env, n_envs=min(args.n_envs, 8), seed=args.seed + 10_000, **args.env_kwargs)
+        make_perch_vec_env(args.env, n_envs=min(args.n_envs, 8), seed=args.seed + 10_000, **args.env_kwargs)
     )
     return venv, eval_venv
 

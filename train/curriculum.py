@@ -20,7 +20,7 @@ import numpy as np
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.results import write_csv_atomic
+from perch_gym.atomic_files import write_csv_atomic
 from perch_gym.validation import check_number
 
 CURRICULUM_FILE = Path(__file__).resolve().parent / "hyperparams" / "curriculum.yml"

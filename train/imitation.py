@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic, write_text_atomic
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.results import write_bytes_atomic, write_csv_atomic, write_json_atomic, write_text_atomic
 from perch_gym.train.cli import (
     CONSTANT_FEATURE_VAR,  # features the pipeline never moves get unit variance
     evaluation_markdown,
@@ -313,7 +313,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
 
     from perch_gym.baselines.scripted import ScriptedPerchPolicy
     from perch_gym.normalisation import Normalisation
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
     from perch_gym.sb3_zip import load_model
     from perch_gym.train.cli import algorithm_kwargs, load_hyperparams, model_bytes
     from perch_gym.train.evaluate import evaluate
@@ -354,7 +354,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
     hyperparams = load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
     torch.manual_seed(args.seed)
 
-    venv = make_vec_env(args.env, n_envs=1, seed=args.seed, **args.env_kwargs)
+    venv = make_perch_vec_env(args.env, n_envs=1, seed=args.seed, **args.env_kwargs)
     env = gym.make(args.env, **args.env_kwargs)
     expert = ScriptedPerchPolicy(env)
     kwargs = algorithm_kwargs("ppo", hyperparams, venv.action_space.shape[0])

@@ -1,6 +1,6 @@
 """The benchmark's outputs: results.json (schema ``benchmark_schema.json``), results.md, results.csv, figures.
 
-Every file is written through :mod:`perch_gym.results` (temporary file and
+Every file is written through :mod:`perch_gym.atomic_files` (temporary file and
 rename), so a run interrupted or repeated into the same folder never leaves a
 half-written one.
 """
@@ -19,6 +19,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from perch_gym.atomic_files import markdown_table, write_json_atomic, write_text_atomic
 from perch_gym.baselines.benchmark.aggregate import (
     GUST_METRICS,
     NOMINAL_METRICS,
@@ -28,7 +29,6 @@ from perch_gym.baselines.benchmark.aggregate import (
     group_episodes,
 )
 from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
-from perch_gym.results import markdown_table, write_json_atomic, write_text_atomic
 
 SCHEMA_PATH = Path(__file__).with_name("benchmark_schema.json")
 SCHEMA_VERSION = 1

@@ -27,6 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.baselines.benchmark import gust
 from perch_gym.baselines.benchmark.episodes import run_nominal
 from perch_gym.baselines.benchmark.metrics import perched_power_w, tilt_time_s, time_to_perch_s
@@ -34,7 +35,6 @@ from perch_gym.baselines.scripted import ScriptedPerchPolicy
 from perch_gym.cascade import plane_roll_pitch
 from perch_gym.envs.episode_wind import INTENSITY_RANGE, LENGTH_RANGE_M
 from perch_gym.params import TurbulenceParams
-from perch_gym.results import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.validation import check_number
 
 INCLINES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from perch_gym.atomic_files import write_json_atomic
 from perch_gym.baselines.benchmark import gust
 from perch_gym.baselines.benchmark.backends import BACKENDS, run_tasks
 from perch_gym.baselines.benchmark.episodes import (
@@ -35,7 +36,6 @@ from perch_gym.baselines.benchmark.episodes import (
     import_factory,
     is_factory_source,
 )
-from perch_gym.results import write_json_atomic
 from perch_gym.validation import UsageError, check_option
 
 DEFAULT_INCLINES = (0.0, 45.0, 90.0, 135.0, 180.0)

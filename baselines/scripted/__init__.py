@@ -3,7 +3,8 @@
 - :mod:`.minco`, :mod:`.perch_problem`, :mod:`.perch_planner`,
   :mod:`.flatness`: the MINCO perching trajectory and its references;
 - :mod:`.mpc`: the perching-adjustment MPC on OSQP;
-- :mod:`.throttle`: throttle control once the guards touch the plane;
+- :mod:`.throttle_ramp`: throttle control once the guards touch the plane, which
+  finds ``T_min`` by ramping the throttle down in flight;
 - :mod:`.policy`: the phases strung together as
   :class:`ScriptedPerchPolicy`, exported here.
 """

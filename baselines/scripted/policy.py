@@ -18,7 +18,7 @@ like a trained model. Per episode it runs these phases:
    where the paper has no MPC: it brings the vehicle from the trajectory's
    standoff to the plane the same way;
 4. ``throttle``: from the first pad contact, the throttle search of
-   :mod:`perch_gym.baselines.scripted.throttle` with zero rate commands.
+   :mod:`perch_gym.baselines.scripted.throttle_ramp` with zero rate commands.
 
 Cases come from the incline alone (:attr:`PerchProblem.case`, 60 and 120 deg);
 the plan is made in a frame that turns with the plane, so plane yaw and offset
@@ -48,7 +48,7 @@ from perch_gym.baselines.scripted.perch_problem import (
     PerchLimits,
     PerchProblem,
 )
-from perch_gym.baselines.scripted.throttle import ThrottleConfig, ThrottleController
+from perch_gym.baselines.scripted.throttle_ramp import ThrottleConfig, ThrottleController
 from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
 from perch_gym.frames import plane_rotation, up_in_plane_from

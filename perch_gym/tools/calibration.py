@@ -6,7 +6,7 @@ closed form:
 
 - **hover throttle**: the motor command at which the vehicle holds height in
   free air (bisection on the simulated vertical acceleration);
-- **throttle search** (:func:`throttle_search`): pressed on the plane at a high
+- **throttle search** (:func:`stepped_throttle_search`): pressed on the plane at a high
   command, the command is stepped down by 1% of the hover command every 1.5 s
   until the position no longer holds; that command is ``T_min`` (refined by
   bisection inside the last step, with independent press-and-hold trials,
@@ -44,10 +44,10 @@ from typing import Any
 
 import numpy as np
 
+from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.frames import plane_quaternion
 from perch_gym.params import PLAUSIBLE_RANGES, VehicleParams, apply_overrides
 from perch_gym.physics import rotor as rotor_model
-from perch_gym.results import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.sim import QuadSim
 from perch_gym.validation import UsageError
 
@@ -247,10 +247,16 @@ class SearchResult:
     steps: int = 0  # search steps taken
 
 
-def throttle_search(
+def stepped_throttle_search(
     sim: QuadSim, incline: float, hover_command: float, *, refine: int = REFINE_STEPS
 ) -> SearchResult:
-    """The paper's throttle control on a plane of ``incline`` deg (module docstring); then the hold.
+    """The paper's throttle search as a calibration measurement on ``incline`` deg; then the hold.
+
+    Open loop on a bare ``QuadSim``: the command steps down in fixed steps
+    with a dwell each (module docstring), refined by bisection between
+    press-and-hold trials. The scripted policy's search in flight is another
+    one: it ramps the throttle down from its observations
+    (:mod:`perch_gym.baselines.scripted.throttle_ramp`).
 
     Rotors off (no ``T_min``): pressed again, then 10 s with every motor at 0;
     ``creep_mm`` is the displacement over those 10 s, the power that of the
@@ -342,7 +348,7 @@ def _root(func: Callable[[float], float], name: str, fit: Fit, lo: float, hi: fl
 def _search(params: VehicleParams, incline: float) -> tuple[SearchResult, float]:
     sim = make_sim(params)
     hover, _ = hover_throttle(sim)
-    return throttle_search(sim, incline, hover), hover
+    return stepped_throttle_search(sim, incline, hover), hover
 
 
 def _fit_thrust_curve(params: VehicleParams, targets: Targets, fit: Fit) -> VehicleParams:
@@ -460,7 +466,7 @@ def _fit_friction(params: VehicleParams, targets: Targets, fit: Fit) -> VehicleP
         hover, _ = hover_throttle(sim)
         out = []
         for m in rows:
-            result = throttle_search(sim, m.incline_deg, hover)
+            result = stepped_throttle_search(sim, m.incline_deg, hover)
             out.append(result.perch_power_w - m.perch_power_w)
             if m.t_min is not None and throttle_scale:
                 ratio = (result.t_min or 0.0) / hover
@@ -483,7 +489,7 @@ def evaluate(params: VehicleParams, inclines: tuple[float, ...] | list[float]) -
     sim = make_sim(params)
     hover, hover_power = hover_throttle(sim)
     fit = Fit(values={}, hover_command=hover, hover_power_w=hover_power)
-    fit.searches = [throttle_search(sim, float(a), hover) for a in inclines]
+    fit.searches = [stepped_throttle_search(sim, float(a), hover) for a in inclines]
     return fit
 
 

@@ -20,10 +20,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.control import ACTION_TYPES
 from perch_gym.envs.task import TaskConfig
 from perch_gym.params import GRAVITY
-from perch_gym.results import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 
 # Actions that keep the vehicle near hover under the ceiling for a long time,
 # so the timing is of flight, not of resets.
@@ -230,11 +230,11 @@ def ppo_rates(n_envs: int = 8, timesteps: int = 16384) -> dict[str, float] | Non
         from stable_baselines3.common.vec_env import DummyVecEnv
     except ImportError:
         return None
-    from perch_gym.sb3 import make_vec_env
+    from perch_gym.sb3 import make_perch_vec_env
 
     kwargs = {"action_type": "attitude", "randomize": True}
     makers = {
-        "batched": lambda: make_vec_env(ENV_ID, n_envs=n_envs, seed=0, **kwargs),
+        "batched": lambda: make_perch_vec_env(ENV_ID, n_envs=n_envs, seed=0, **kwargs),
         "dummy": lambda: DummyVecEnv([lambda: gym.make(ENV_ID, **kwargs) for _ in range(n_envs)]),
     }
     rates = {}
@@ -346,7 +346,7 @@ def perf_table(results: dict[str, Any]) -> str:
     ppo = results.get("ppo_8_envs_steps_per_s")
     if ppo:
         rows = [
-            ["perch_gym.sb3.make_vec_env (batched)", ppo["batched"], ppo["batched"] / ppo["dummy"]],
+            ["perch_gym.sb3.make_perch_vec_env (batched)", ppo["batched"], ppo["batched"] / ppo["dummy"]],
             ["SB3 DummyVecEnv of 8 PerchEnv", ppo["dummy"], 1.0],
         ]
         table += "\nPPO training, 8 envs, attitude actions, randomize=True (env steps/s)\n\n"

@@ -1,4 +1,9 @@
-"""Result files written atomically (a crash mid-write never leaves a torn file)."""
+"""Writing files atomically: a temporary file beside the target, then a rename.
+
+A crash or a full disk mid-write never leaves a torn file: the target holds
+either its old content or the new. :func:`markdown_table` formats the tables
+that the Markdown reports written here hold.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,9 @@
-"""Throttle control once the guards touch the plane (paper Sec. II-B-3).
+"""Throttle control once the guards touch the plane (paper Sec. II-B-3): a ramp, in flight.
+
+This is the scripted policy's search, a continuous ramp run step by step
+from the observations. The calibration's search
+(:func:`perch_gym.tools.calibration.stepped_throttle_search`) measures the
+same ``T_min`` offline, in fixed steps on a bare simulator.
 
 The paper's logic, as a state machine over the throttle ``T`` (the ESC
 command, the paper's scale: free-air hover near 0.5):
