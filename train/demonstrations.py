@@ -24,7 +24,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.train.imitation import actor_parameters, perched_weights, weighted_action_error
+from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.validation import check_number
 
 

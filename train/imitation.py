@@ -40,7 +40,8 @@ from typing import Any
 import numpy as np
 
 from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic, write_text_atomic
-from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
+from perch_gym.envs.observation import OBS_SIZE
+from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.train.cli import (
     CONSTANT_FEATURE_VAR,  # features the pipeline never moves get unit variance
     evaluation_markdown,
@@ -148,26 +149,6 @@ def fly_episode(
         "crashed": bool(info.get("crashed", False)),
         "return": episode_return,
     }
-
-
-def perched_weights(observations: np.ndarray, perched_weight: float) -> np.ndarray:
-    """The fit's weight of each state: ``perched_weight`` with all four pads on the plane, else 1."""
-    perched = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
-    return np.where(perched, perched_weight, 1.0).astype(np.float32)
-
-
-def actor_parameters(policy: Any) -> list[Any]:
-    """The parameters of an SB3 actor-critic policy's mean action (policy net and action head)."""
-    return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
-
-
-def weighted_action_error(policy: Any, x: Any, y: Any, w: Any) -> Any:
-    """Weighted mean over states of the squared error (mean over components) of the mean action."""
-    import torch
-
-    mean = policy.get_distribution(x).distribution.mean
-    squared = torch.mean((mean - y) ** 2, dim=1)
-    return torch.sum(w * squared) / torch.sum(w).clamp_min(1e-12)
 
 
 def fit_actor(
