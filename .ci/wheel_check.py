@@ -1,8 +1,9 @@
 """Check an installed perch_gym wheel, run from outside the checkout.
 
-Makes and steps every registered id, imports the baselines and training
-packages under their installed names, and checks that nothing is imported
-from the source tree.
+Makes and steps every registered id, imports the baselines, tools and
+training packages under their installed names, checks that nothing is
+imported from the source tree and that the data files (schema, MJCF,
+hyperparameters, shipped policies) are inside the package.
 """
 
 import pathlib
@@ -12,10 +13,12 @@ import gymnasium as gym
 import numpy as np
 
 import perch_gym
+import perch_gym.baselines.benchmark.runner
 import perch_gym.baselines.scripted
 import perch_gym.baselines.scripted.minco
 import perch_gym.baselines.scripted.perch_planner
 import perch_gym.baselines.scripted.perch_problem
+import perch_gym.tools.calibration
 import perch_gym.train
 from perch_gym.baselines.benchmark.episodes import run_nominal
 
@@ -25,6 +28,8 @@ for module in (
     perch_gym.baselines.scripted.perch_problem,
     perch_gym.baselines.scripted.perch_planner,
     perch_gym.baselines.scripted,
+    perch_gym.baselines.benchmark.runner,
+    perch_gym.tools.calibration,
     perch_gym.train,
 ):
     if site not in pathlib.Path(module.__file__).resolve().parents:
@@ -33,6 +38,10 @@ if not (site / "baselines" / "benchmark" / "benchmark_schema.json").is_file():
     sys.exit(f"the wheel ships no baselines/benchmark/benchmark_schema.json under {site}")
 if not (site / "envs_assets" / "scene.xml").is_file():
     sys.exit(f"the wheel ships no envs_assets/scene.xml under {site}")
+if not (site / "train" / "hyperparams" / "ppo.yml").is_file():
+    sys.exit(f"the wheel ships no train/hyperparams/ppo.yml under {site}")
+if not list((site / "train" / "policies").glob("*.zip")):
+    sys.exit(f"the wheel ships no train/policies/*.zip under {site}")
 for env_id in perch_gym.ENV_IDS:
     env = gym.make(env_id)
     obs, _ = env.reset(seed=0)
