@@ -1,5 +1,7 @@
 """No import circle among the modules of one folder, counting imports inside functions too.
 
+And no import of a perch_gym module that does not exist.
+
 Every ``import`` and ``from ... import`` statement of a module is an edge to
 the module it names (``from pkg import name`` names ``pkg.name`` where that
 is a module, else ``pkg``); imports under ``if TYPE_CHECKING:`` never run and
@@ -52,8 +54,8 @@ def _type_checking_nodes(tree: ast.AST) -> set[ast.AST]:
     return skipped
 
 
-def imported_modules(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
-    """The project modules that module ``name`` (file ``path``) imports, anywhere in its body."""
+def import_targets(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The dotted names that module ``name`` (file ``path``) imports, anywhere in its body."""
     tree = ast.parse(path.read_text(), filename=str(path))
     skipped = _type_checking_nodes(tree)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
@@ -70,7 +72,12 @@ def imported_modules(name: str, path: Path, modules: dict[str, Path]) -> set[str
                 base = f"{anchor}.{base}" if base else anchor
             for alias in node.names:
                 found.add(f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base)
-    return {target for target in found if target in modules and target != name}
+    return found
+
+
+def imported_modules(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The project modules that module ``name`` imports."""
+    return {t for t in import_targets(name, path, modules) if t in modules and t != name}
 
 
 def import_graph() -> dict[str, set[str]]:
@@ -133,6 +140,19 @@ def test_the_graph_sees_function_level_and_relative_imports(tmp_path):
     modules = {"pkg": tmp_path / "__init__.py", "pkg.x": tmp_path / "x.py", "pkg.y": tmp_path / "y.py"}
     modules["pkg.x"].write_text("def f():\n    from . import y\n    from pkg.y import g\n")
     assert imported_modules("pkg.x", modules["pkg.x"], modules) == {"pkg.y"}
+
+
+def test_every_perch_gym_import_names_a_module_that_exists():
+    # A module moved or renamed on one branch and imported by its old path on
+    # another merges without a conflict; this names the stale import.
+    modules = project_modules()
+    stale = {
+        f"{name}: {target}"
+        for name, path in modules.items()
+        for target in import_targets(name, path, modules)
+        if target.split(".")[0] == "perch_gym" and target not in modules
+    }
+    assert sorted(stale) == []
 
 
 @pytest.mark.parametrize("folder", sorted({p.parent for p in project_modules().values()}), ids=str)
