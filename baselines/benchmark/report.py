@@ -1,6 +1,6 @@
 """The benchmark's outputs: results.json (schema ``benchmark_schema.json``), results.md, results.csv, figures.
 
-Every file is written through :mod:`perch_gym.results` (temporary file and
+Every file is written through :mod:`perch_gym.atomic_files` (temporary file and
 rename), so a run interrupted or repeated into the same folder never leaves a
 half-written one.
 """
@@ -19,7 +19,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from perch_gym.baselines.aggregate import (
+from perch_gym.atomic_files import markdown_table, write_json_atomic, write_text_atomic
+from perch_gym.baselines.benchmark.aggregate import (
     GUST_METRICS,
     NOMINAL_METRICS,
     across_inclines,
@@ -27,8 +28,7 @@ from perch_gym.baselines.aggregate import (
     generalisation_matrix,
     group_episodes,
 )
-from perch_gym.baselines.episodes import HOVER_REFERENCE
-from perch_gym.results import markdown_table, write_json_atomic, write_text_atomic
+from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
 
 SCHEMA_PATH = Path(__file__).with_name("benchmark_schema.json")
 SCHEMA_VERSION = 1
@@ -278,7 +278,7 @@ def console_summary(outcome: Any) -> str:
 
 def write_report(config: Any, outcome: Any) -> list[Path]:
     """Write every output under ``config.out``; return their paths."""
-    from perch_gym.baselines.benchmark_figures import write_figures
+    from perch_gym.baselines.benchmark.figures import write_figures
 
     out = Path(config.out)
     results = build_results(config, outcome)
