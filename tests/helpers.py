@@ -8,7 +8,13 @@ from perch_gym.frames import plane_quaternion
 from perch_gym.physics import rotor
 from perch_gym.sim import QuadSim
 
-ROTOR_HEIGHT_M = 0.03  # rotor disks above the centre of mass (quadrotor.xml)
+# The registered ids as docs/environments.md lists them, typed once for every test;
+# tests/test_env.py checks that perch_gym.ENV_IDS registers exactly these.
+CEILING = "perch_gym/PerchCeiling-v0"
+WALL = "perch_gym/PerchWall-v0"
+GROUND = "perch_gym/PerchGround-v0"
+ANY_INCLINE = "perch_gym/Perch-v0"
+FIXED_INCLINE_IDS = {CEILING: 0.0, WALL: 90.0, GROUND: 180.0}
 
 
 def plane_quat(sim: QuadSim) -> np.ndarray:
@@ -19,7 +25,7 @@ def plane_quat(sim: QuadSim) -> np.ndarray:
 def place_facing_plane(sim: QuadSim, incline: float, rotor_gap: float, rotor_speed=None) -> None:
     """Body +z along plane +z with the rotor disks ``rotor_gap`` (m) from the surface."""
     sim.set_plane(incline)
-    position = sim.plane_centre - sim.plane_rot[:, 2] * (rotor_gap + ROTOR_HEIGHT_M)
+    position = sim.plane_centre - sim.plane_rot[:, 2] * (rotor_gap + sim.rotor_height_m)
     sim.reset(position, plane_quat(sim), rotor_speed=rotor_speed)
 
 

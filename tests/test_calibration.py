@@ -23,12 +23,7 @@ from perch_gym import calibration
 from perch_gym.params import PLAUSIBLE_RANGES, VehicleParams, apply_overrides
 from perch_gym.sim import QuadSim
 
-HOVER_W = 517.0
-
-
-@pytest.fixture(scope="module")
-def sim():
-    return QuadSim()
+HOVER_W = 517.0  # the point of these tests: the paper's free-air hover power, quoted (the fit's target)
 
 
 @pytest.fixture(scope="module")

@@ -26,14 +26,9 @@ from perch_gym.envs.task import REWARD_TERMS, TaskConfig
 from perch_gym.frames import plane_rotation
 from perch_gym.hover import HoverController
 from perch_gym.params import RandomizationRanges, nominal_mass_kg
+from tests.helpers import ANY_INCLINE, CEILING, FIXED_INCLINE_IDS
 
 ENV_IDS = list(perch_gym.ENV_IDS)
-FIXED_INCLINE_IDS = {
-    "perch_gym/PerchCeiling-v0": 0.0,
-    "perch_gym/PerchWall-v0": 90.0,
-    "perch_gym/PerchGround-v0": 180.0,
-}
-CEILING = "perch_gym/PerchCeiling-v0"
 
 HAS_DISPLAY = not sys.platform.startswith("linux") or bool(
     os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
@@ -69,10 +64,6 @@ BOOL_INFO = ("guard_contacts", "perched", "crashed", "is_success")
 
 
 # --------------------------------------------------------------------------- helpers
-def make(env_id: str = CEILING, **kwargs) -> gym.Env:
-    return gym.make(env_id, **kwargs)
-
-
 def action_sequence(seed: int, n: int, scale: float = 1.0) -> np.ndarray:
     """Seeded uniform actions in [-scale, scale]^4 (float32)."""
     return (np.random.default_rng(seed).uniform(-1.0, 1.0, (n, 4)) * scale).astype(np.float32)
@@ -165,7 +156,7 @@ def internal_arrays(env: gym.Env) -> list[np.ndarray]:
 
 # --------------------------------------------------------------- 0. registration
 def test_registered_ids_and_their_inclines():
-    assert set(ENV_IDS) == {*FIXED_INCLINE_IDS, "perch_gym/Perch-v0"}
+    assert set(ENV_IDS) == {*FIXED_INCLINE_IDS, ANY_INCLINE}
     for env_id in ENV_IDS:
         env = gym.make(env_id)
         assert not any(isinstance(w, gym.wrappers.TimeLimit) for w in _wrappers(env))  # the env truncates
@@ -184,10 +175,10 @@ def _wrappers(env):
 # ----------------------------------------------------------------- 1. check_env
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_check_env(env_id, action_type):
+def test_check_env(env_id, action_type, make_env):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        env = make(env_id, action_type=action_type)
+        env = make_env(env_id, action_type=action_type)
         gym_check_env(env.unwrapped)
         env.close()
         try:
@@ -195,7 +186,7 @@ def test_check_env(env_id, action_type):
         except ImportError:  # SB3 is an optional extra; its own checks live in test_sb3.py
             sb3_check_env = None
         if sb3_check_env is not None:
-            env = make(env_id, action_type=action_type)
+            env = make_env(env_id, action_type=action_type)
             sb3_check_env(env, warn=True)
             env.close()
     check_warnings(caught)
@@ -204,18 +195,18 @@ def test_check_env(env_id, action_type):
 # --------------------------------------------------------------- 2. determinism
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_same_seed_same_rollout(env_id, action_type):
+def test_same_seed_same_rollout(env_id, action_type, make_env):
     actions = action_sequence(seed=7, n=200)
-    a = rollout(make(env_id, action_type=action_type), seed=3, actions=actions)
-    b = rollout(make(env_id, action_type=action_type), seed=3, actions=actions)
+    a = rollout(make_env(env_id, action_type=action_type), seed=3, actions=actions)
+    b = rollout(make_env(env_id, action_type=action_type), seed=3, actions=actions)
     assert_same_rollout(a, b)
 
 
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_different_seed_different_rollout(env_id, action_type):
+def test_different_seed_different_rollout(env_id, action_type, make_env):
     actions = action_sequence(seed=7, n=200)
-    env = make(env_id, action_type=action_type)
+    env = make_env(env_id, action_type=action_type)
     a = rollout(env, seed=3, actions=actions)
     b = rollout(env, seed=4, actions=actions)
     assert not np.array_equal(a["obs"][0], b["obs"][0]), "different seeds gave the same initial obs"
@@ -227,8 +218,8 @@ def test_different_seed_different_rollout(env_id, action_type):
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_reset_seed_repeats_and_unseeded_resets_differ(env_id):
-    env = make(env_id)
+def test_reset_seed_repeats_and_unseeded_resets_differ(env_id, make_env):
+    env = make_env(env_id)
     first, _ = env.reset(seed=11)
     for action in action_sequence(seed=0, n=20):
         env.step(action)
@@ -260,8 +251,8 @@ def test_make_vec(mode):
 # ------------------------------------------------------------------ 4. observations
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_observation_and_info_contract(env_id, action_type):
-    env = make(env_id, action_type=action_type)
+def test_observation_and_info_contract(env_id, action_type, make_env):
+    env = make_env(env_id, action_type=action_type)
     space = env.observation_space
     assert space.shape == (OBS_SIZE,) and space.dtype == np.float32
     obs, info = env.reset(seed=5)
@@ -288,11 +279,11 @@ def test_observation_and_info_contract(env_id, action_type):
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_observation_not_shared(env_id):
+def test_observation_not_shared(env_id, make_env):
     """Scribbling on returned obs and info arrays changes nothing the env does next."""
     actions = action_sequence(seed=2, n=60, scale=0.5)
-    clean = rollout(make(env_id), seed=9, actions=actions)
-    env = make(env_id)
+    clean = rollout(make_env(env_id), seed=9, actions=actions)
+    env = make_env(env_id)
     obs, info = env.reset(seed=9)
     seen = [obs.copy()]
     assert not any(np.shares_memory(obs, a) for a in internal_arrays(env)), "reset obs is a view of env state"
@@ -320,8 +311,8 @@ def test_observation_not_shared(env_id):
 # ------------------------------------------------------------------- 5. the start
 @pytest.mark.parametrize("start_distance", [0.5, 1.0, 1.7])
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_zero_noise_nominal_start(env_id, start_distance):
-    env = make(env_id, reset_noise_scale=0.0, start_distance=start_distance)
+def test_zero_noise_nominal_start(env_id, start_distance, make_env):
+    env = make_env(env_id, reset_noise_scale=0.0, start_distance=start_distance)
     obs, info = env.reset(seed=0)
     incline = float(info["incline_deg"])
     if env_id in FIXED_INCLINE_IDS:
@@ -349,9 +340,9 @@ def test_zero_noise_nominal_start(env_id, start_distance):
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_default_noise_start_within_amplitudes(env_id):
+def test_default_noise_start_within_amplitudes(env_id, make_env):
     cfg = TaskConfig()
-    env = make(env_id)
+    env = make_env(env_id)
     sim = env.unwrapped.sim
     for seed in range(5):
         obs, info = env.reset(seed=seed)
@@ -375,8 +366,8 @@ def test_default_noise_start_within_amplitudes(env_id):
 # -------------------------------------------------------------- 6. MuJoCo warnings
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_random_control_raises_no_mujoco_warning(env_id, action_type):
-    env = make(env_id, action_type=action_type)
+def test_random_control_raises_no_mujoco_warning(env_id, action_type, make_env):
+    env = make_env(env_id, action_type=action_type)
     data = env.unwrapped.sim.data
     env.reset(seed=0)
     counts = np.zeros_like(data.warning.number)
@@ -402,8 +393,8 @@ CONSTANT_WHILE_HOVERING = {
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_no_observation_element_constant_under_hover(env_id):
-    env = make(env_id, action_type="rates")  # HoverController speaks the rates action
+def test_no_observation_element_constant_under_hover(env_id, make_env):
+    env = make_env(env_id, action_type="rates")  # HoverController speaks the rates action
     obs, _ = env.reset(seed=1)
     controller = hover_controller(env, obs[OBS_SLICES["position"]])
     history = [obs]
@@ -422,8 +413,8 @@ def test_no_observation_element_constant_under_hover(env_id):
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_hover_controller_holds_start(env_id):
-    env = make(env_id, action_type="rates")
+def test_hover_controller_holds_start(env_id, make_env):
+    env = make_env(env_id, action_type="rates")
     obs, info = env.reset(seed=2)
     start = info["position"].copy()
     controller = hover_controller(env, obs[OBS_SLICES["position"]])
@@ -437,9 +428,9 @@ def test_hover_controller_holds_start(env_id):
     assert np.linalg.norm(info["velocity"]) < 0.05
 
 
-def test_ceiling_perch_under_hover_controller():
+def test_ceiling_perch_under_hover_controller(make_env):
     """Pushing up into the ceiling board: pads touch, perched, contact terms pay, success at the end."""
-    env = make(CEILING, start_distance=0.4, max_episode_seconds=3.0, hold_seconds=1.0)
+    env = make_env(CEILING, start_distance=0.4, max_episode_seconds=3.0, hold_seconds=1.0)
     obs, _ = env.reset(seed=0)
     controller = hover_controller(env, [0.0, 0.0, 0.0])  # the board plane: pads stop the vehicle short
     touched = perched = False
@@ -465,8 +456,8 @@ def test_ceiling_perch_under_hover_controller():
 # ------------------------------------------------------------------- 8. bad input
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_non_finite_action_raises(env_id, bad):
-    env = make(env_id)
+def test_non_finite_action_raises(env_id, bad, make_env):
+    env = make_env(env_id)
     env.reset(seed=0)
     for index in (0, 3):
         action = np.zeros(4, dtype=np.float32)
@@ -486,21 +477,21 @@ def test_non_finite_action_raises(env_id, bad):
         (4, 1),
     ],
 )
-def test_wrong_action_shape_raises(shape):
-    env = make()
+def test_wrong_action_shape_raises(shape, make_env):
+    env = make_env()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(shape, dtype=np.float32))
 
 
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
-def test_out_of_range_actions_are_clipped(action_type):
+def test_out_of_range_actions_are_clipped(action_type, make_env):
     actions = action_sequence(seed=4, n=100, scale=5.0)
     assert np.abs(actions).max() > 1.0
-    wild = rollout(make(action_type=action_type), seed=6, actions=actions)
-    tame = rollout(make(action_type=action_type), seed=6, actions=np.clip(actions, -1.0, 1.0))
+    wild = rollout(make_env(action_type=action_type), seed=6, actions=actions)
+    tame = rollout(make_env(action_type=action_type), seed=6, actions=np.clip(actions, -1.0, 1.0))
     assert_same_rollout(wild, tame)
-    env = make(action_type=action_type)
+    env = make_env(action_type=action_type)
     env.reset(seed=0)
     obs, *_ = env.step(np.full(4, 5.0, dtype=np.float32))
     np.testing.assert_array_equal(obs[OBS_SLICES["previous_action"]], 1.0)
@@ -533,16 +524,16 @@ _BOGUS_RENDER = pytest.mark.filterwarnings("ignore:.*not in the possible render_
     ids=lambda v: repr(v) if isinstance(v, dict) else None,
 )
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_bad_kwargs_raise(env_id, kwargs, name):
+def test_bad_kwargs_raise(env_id, kwargs, name, make_env):
     with pytest.raises(ValueError, match=re.escape(name)):
-        make(env_id, **kwargs)
+        make_env(env_id, **kwargs)
 
 
 # --------------------------------------------------------------- 9. divergence
 @pytest.mark.parametrize("corrupt", ["qvel_huge", "qpos_nan"])
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_diverging_simulation_terminates(env_id, corrupt):
-    env = make(env_id)
+def test_diverging_simulation_terminates(env_id, corrupt, make_env):
+    env = make_env(env_id)
     env.reset(seed=0)
     data = env.unwrapped.sim.data
     if corrupt == "qvel_huge":
@@ -565,14 +556,14 @@ def test_diverging_simulation_terminates(env_id, corrupt):
 
 # ------------------------------------------------------------------- 10. render
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_render_rgb_and_depth(env_id):
-    env = make(env_id, render_mode="rgb_array", width=64, height=48)
+def test_render_rgb_and_depth(env_id, make_env):
+    env = make_env(env_id, render_mode="rgb_array", width=64, height=48)
     env.reset(seed=0)
     image = env.render()
     env.close()
     assert image.shape == (48, 64, 3) and image.dtype == np.uint8
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 1, "image is one colour"
-    env = make(env_id, render_mode="depth_array", width=64, height=48)
+    env = make_env(env_id, render_mode="depth_array", width=64, height=48)
     env.reset(seed=0)
     depth = env.render()
     env.close()
@@ -582,9 +573,9 @@ def test_render_rgb_and_depth(env_id):
 
 # -------------------------------------------------------------- 11. randomize
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_randomize(env_id):
+def test_randomize(env_id, make_env):
     ranges = RandomizationRanges()
-    env = make(env_id, randomize=True)
+    env = make_env(env_id, randomize=True)
     sim = env.unwrapped.sim
     draws = []
     for seed in range(6):
@@ -604,8 +595,8 @@ def test_randomize(env_id):
     np.testing.assert_array_equal(sim.plane_centre - sim.nominal_plane_centre(sim.incline_deg), draws[0][2])
 
 
-def test_no_randomize_keeps_nominal_vehicle_and_board():
-    env = make(CEILING)
+def test_no_randomize_keeps_nominal_vehicle_and_board(make_env):
+    env = make_env(CEILING)
     sim = env.unwrapped.sim
     for seed in range(3):
         env.reset(seed=seed)

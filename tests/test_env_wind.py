@@ -8,8 +8,8 @@ import pytest
 
 import perch_gym  # noqa: F401
 from perch_gym.physics.wind import wind_vector
+from tests.helpers import ANY_INCLINE, CEILING
 
-CEILING = "perch_gym/PerchCeiling-v0"
 HOVER = np.array([0.4, 0.0, 0.0, 0.0], dtype=np.float32)  # near hover under the ceiling (rates)
 
 
@@ -35,9 +35,9 @@ def test_steady_wind_is_reported_every_step_and_follows_set_wind():
 
 def test_zero_intensity_dryden_is_the_steady_env_to_the_bit():
     """The turbulence's generator is spawned: the env's own draws and the episode are untouched."""
-    steady = gym.make("perch_gym/Perch-v0", wind_speed=4.0, randomize=True)
+    steady = gym.make(ANY_INCLINE, wind_speed=4.0, randomize=True)
     still = gym.make(
-        "perch_gym/Perch-v0", wind_speed=4.0, randomize=True, turbulence="dryden", turbulence_intensity=0.0
+        ANY_INCLINE, wind_speed=4.0, randomize=True, turbulence="dryden", turbulence_intensity=0.0
     )
     rng = np.random.default_rng(2)
     for seed in (1, None):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import functools
 import logging
 import math
 import pickle
@@ -18,17 +19,21 @@ import pytest
 
 import perch_gym  # noqa: F401
 from perch_gym.envs.task import REWARD_TERMS, TaskConfig, term_bounds
+from perch_gym.params import GRAVITY, ProximityParams, RotorParams, nominal_mass_kg
 from perch_gym.physics import power
 from perch_gym.physics.proximity import rotor_gain
 from perch_gym.sim import MIN_START_HEIGHT_M
+from tests.helpers import ANY_INCLINE, CEILING, GROUND, WALL
 
-CEILING, WALL, GROUND = "perch_gym/PerchCeiling-v0", "perch_gym/PerchWall-v0", "perch_gym/PerchGround-v0"
 LIMIT = TaskConfig.crash_impact_speed_m_s
-HOVER_COLLECTIVE = 1.131 * 9.81 / (4 * 6.93)  # share of full thrust that carries the vehicle
+# Share of full thrust that carries the nominal vehicle (paper: T/W 2.5, so 0.4).
+HOVER_COLLECTIVE = nominal_mass_kg() * GRAVITY / (4 * RotorParams().max_thrust_n)
 
 
-def make(env_id=CEILING, **kwargs):
-    return gym.make(env_id, action_type="attitude", reset_noise_scale=0.0, **kwargs)
+@pytest.fixture
+def make_noiseless(make_env):
+    """The shared env maker with attitude actions and no reset noise: these rules need exact starts."""
+    return functools.partial(make_env, action_type="attitude", reset_noise_scale=0.0)
 
 
 def launch(env, gap_m: float, normal_speed: float, upside_down: bool = False):
@@ -57,15 +62,16 @@ def run_until_touch(env, action, steps=40):
 # ------------------------------------------------------------------ crash rules
 @pytest.mark.parametrize("env_id", [CEILING, WALL])
 @pytest.mark.parametrize("speed", [0.8, 1.3, 1.7, 2.0, 3.0, 5.0])
-def test_pad_first_impact_speed_is_read_before_the_contact(env_id, speed):
-    env = make(env_id, ceiling_effect=False, ground_effect=False)  # no normal force before the touch
+def test_pad_first_impact_speed_is_read_before_the_contact(env_id, speed, make_noiseless):
+    # No proximity effect: no normal force before the touch.
+    env = make_noiseless(env_id, ceiling_effect=False, ground_effect=False)
     launch(env, gap_m=0.02, normal_speed=speed)
     action = np.array([HOVER_COLLECTIVE, 0.0, 0.0, 0.0], dtype=np.float32)
     *_, terminated, _, info = run_until_touch(env, action)
     # Hover thrust m g balances gravity at the ceiling; at the wall it pushes into the wall (gravity
     # acts along it): over the 2 cm gap v^2 = v0^2 + 2 g sin(incline) gap.
     incline = math.radians(env.unwrapped.sim.incline_deg)
-    expected = math.sqrt(speed**2 + 2 * 9.81 * math.sin(incline) * 0.02)
+    expected = math.sqrt(speed**2 + 2 * GRAVITY * math.sin(incline) * 0.02)
     assert info["impact_speed_m_s"] == pytest.approx(expected, abs=0.03)
     assert terminated is (expected > LIMIT)
     assert info["crashed"] is (expected > LIMIT)
@@ -74,8 +80,8 @@ def test_pad_first_impact_speed_is_read_before_the_contact(env_id, speed):
 
 
 @pytest.mark.parametrize(("limit", "crash"), [(1.0, True), (1.5, False)])
-def test_impact_limit_is_a_parameter(limit, crash):
-    env = make(crash_impact_speed_m_s=limit, ceiling_effect=False)
+def test_impact_limit_is_a_parameter(limit, crash, make_noiseless):
+    env = make_noiseless(crash_impact_speed_m_s=limit, ceiling_effect=False)
     launch(env, gap_m=0.02, normal_speed=1.25)
     *_, terminated, _, info = run_until_touch(env, np.array([HOVER_COLLECTIVE, 0, 0, 0], dtype=np.float32))
     assert info["impact_speed_m_s"] == pytest.approx(1.25, abs=0.03) and terminated is crash
@@ -109,8 +115,8 @@ def test_pad_touching_the_floor_crashes():
     assert not info["guard_contacts"].any()  # none on the board
 
 
-def test_leaving_the_flight_ball_crashes():
-    env = make(flight_radius_m=1.5)
+def test_leaving_the_flight_ball_crashes(make_noiseless):
+    env = make_noiseless(flight_radius_m=1.5)
     env.reset(seed=0)
     sim = env.unwrapped.sim
     away = -sim.plane_rot[:, 2]
@@ -123,8 +129,8 @@ def test_leaving_the_flight_ball_crashes():
     assert np.linalg.norm(info["position"]) > 1.5
 
 
-def test_gentle_perch_is_no_crash():
-    env = make()
+def test_gentle_perch_is_no_crash(make_noiseless):
+    env = make_noiseless()
     launch(env, gap_m=0.01, normal_speed=0.3)
     action = np.array([HOVER_COLLECTIVE * 1.1, 0.0, 0.0, 0.0], dtype=np.float32)
     for _ in range(100):
@@ -138,7 +144,7 @@ def test_gentle_perch_is_no_crash():
 @pytest.mark.parametrize(("start_distance", "noise"), [(0.55, 1.0), (1.0, 10.0), (2.5, 10.0)])
 def test_start_and_board_above_the_floor_at_every_incline(start_distance, noise, randomize):
     env = gym.make(
-        "perch_gym/Perch-v0", start_distance=start_distance, randomize=randomize, reset_noise_scale=noise
+        ANY_INCLINE, start_distance=start_distance, randomize=randomize, reset_noise_scale=noise
     )
     sim = env.unwrapped.sim
     board = sim.board_geom_id
@@ -158,7 +164,7 @@ def test_start_and_board_above_the_floor_at_every_incline(start_distance, noise,
     [
         (CEILING, {"plane_offset": (0, 0, -1.5)}, r"start_distance=.*plane_offset="),
         (GROUND, {"plane_offset": (0, 0, -0.2)}, r"start_distance=.*plane_offset="),
-        ("perch_gym/Perch-v0", {"plane_offset": (0, 0, -0.9)}, r"start_distance=.*plane_offset="),
+        (ANY_INCLINE, {"plane_offset": (0, 0, -0.9)}, r"start_distance=.*plane_offset="),
         (
             WALL,
             {"start_distance": 0.25},
@@ -205,8 +211,8 @@ def _fall_to_crash(env):
     raise AssertionError("did not crash")
 
 
-def test_steps_after_a_crash_repeat_the_end_with_zero_reward():
-    env = make()
+def test_steps_after_a_crash_repeat_the_end_with_zero_reward(make_noiseless):
+    env = make_noiseless()
     obs, reward, *_, info = _fall_to_crash(env)
     assert reward <= -TaskConfig.w_crash + 1.0
     with pytest.warns(UserWarning, match="after the episode ended"):
@@ -224,8 +230,8 @@ def test_steps_after_a_crash_repeat_the_end_with_zero_reward():
     assert not env.step(np.array([HOVER_COLLECTIVE, 0, 0, 0], dtype=np.float32))[2]
 
 
-def test_steps_after_a_physics_error_stay_ended():
-    env = make()
+def test_steps_after_a_physics_error_stay_ended(make_noiseless):
+    env = make_noiseless()
     env.reset(seed=0)
     env.unwrapped.sim.data.qvel[:] = 1e9
     obs, _, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
@@ -238,8 +244,8 @@ def test_steps_after_a_physics_error_stay_ended():
     np.testing.assert_array_equal(result[0], obs)
 
 
-def test_steps_after_truncation_stay_ended():
-    env = make(max_episode_seconds=0.1)
+def test_steps_after_truncation_stay_ended(make_noiseless):
+    env = make_noiseless(max_episode_seconds=0.1)
     env.reset(seed=0)
     results = [env.step(np.array([HOVER_COLLECTIVE, 0, 0, 0], dtype=np.float32)) for _ in range(10)]
     assert [r[3] for r in results] == [False] * 9 + [True]
@@ -250,8 +256,8 @@ def test_steps_after_truncation_stay_ended():
 
 # ----------------------------------------------------------------- time limit
 @pytest.mark.parametrize("seconds", [0.3, 20.0])
-def test_max_episode_seconds_alone_sets_the_time_limit(seconds):
-    env = make(max_episode_seconds=seconds)
+def test_max_episode_seconds_alone_sets_the_time_limit(seconds, make_noiseless):
+    env = make_noiseless(max_episode_seconds=seconds)
     assert env.spec.max_episode_steps is None  # the env truncates itself: one source
     env.reset(seed=0)
     env.unwrapped.sim.set_wind(np.zeros(3))
@@ -293,8 +299,8 @@ def test_every_reward_term_stays_within_its_bound(vehicle):
                 break
 
 
-def test_power_term_is_the_steps_energy():
-    env = make()
+def test_power_term_is_the_steps_energy(make_noiseless):
+    env = make_noiseless()
     env.reset(seed=0)
     sim = env.unwrapped.sim
     energy_before = sim.energy_j
@@ -307,9 +313,9 @@ def test_power_term_is_the_steps_energy():
 
 
 # ------------------------------------------------------------------- logging
-def test_divergence_writes_no_log_file_and_logs_a_warning(tmp_path, monkeypatch, caplog):
+def test_divergence_writes_no_log_file_and_logs_a_warning(tmp_path, monkeypatch, caplog, make_noiseless):
     monkeypatch.chdir(tmp_path)
-    env = make()
+    env = make_noiseless()
     env.reset(seed=0)
     env.unwrapped.sim.data.qvel[:] = 1e12
     with caplog.at_level(logging.WARNING, logger="perch_gym"):
@@ -371,8 +377,8 @@ def test_gymnasium_mujoco_attributes():
 
 
 # ------------------------------------------------------------- smaller defects
-def test_adhesive_friction_does_not_survive_reset():
-    env = make(vehicle={"pad_adhesion_n": 8.0})
+def test_adhesive_friction_does_not_survive_reset(make_noiseless):
+    env = make_noiseless(vehicle={"pad_adhesion_n": 8.0})
     launch(env, gap_m=0.005, normal_speed=0.2)
     sim = env.unwrapped.sim
     for _ in range(50):
@@ -418,8 +424,13 @@ def test_every_task_field_has_a_range():
 @pytest.mark.parametrize("omega", [0.0, -0.0])
 def test_stopped_rotor_has_no_proximity_gain(omega):
     # Close to the ground below (0.04 m) and a ceiling above: a spinning rotor would read > 1.
-    assert rotor_gain(omega, 0.04, 0.04, 0.0652, 1.0, 0.1, 0.5, 5.0, 3.0, True, True) == 1.0
-    assert rotor_gain(1.0, 0.04, 0.04, 0.0652, 1.0, 0.1, 0.5, 5.0, 3.0, True, True) > 1.0
+    p = ProximityParams()
+    model = (
+        RotorParams().prop_radius_m, p.ceiling_a0, p.ceiling_min_h_ratio, p.ground_min_h_ratio,
+        p.max_h_ratio, p.taper_start_h_ratio, True, True,
+    )  # fmt: skip
+    assert rotor_gain(omega, 0.04, 0.04, *model) == 1.0
+    assert rotor_gain(1.0, 0.04, 0.04, *model) > 1.0
     assert math.copysign(1.0, omega) in (1.0, -1.0)
 
 

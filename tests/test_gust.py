@@ -9,8 +9,8 @@ import pytest
 import perch_gym  # noqa: F401
 from perch_gym.baselines import gust
 from perch_gym.params import TurbulenceParams
+from tests.helpers import CEILING
 
-CEILING = "perch_gym/PerchCeiling-v0"
 TURBULENT = dataclasses.replace(TurbulenceParams(), intensity=0.25, length_m=3.0)
 
 

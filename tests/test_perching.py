@@ -3,16 +3,11 @@
 import numpy as np
 import pytest
 
-from perch_gym.params import GRAVITY, VehicleParams, apply_overrides
+from perch_gym.params import GRAVITY, VehicleParams, apply_overrides, nominal_mass_kg
 from perch_gym.physics import proximity
 from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
 from perch_gym.sim import QuadSim
 from tests.helpers import hold_command, set_perched
-
-
-@pytest.fixture(scope="module")
-def sim():
-    return QuadSim()
 
 
 def perched_gain(sim):
@@ -98,7 +93,7 @@ def test_ground_rests_with_rotors_off(sim):
 def test_135_slope_with_rotors_off_needs_adhesion():
     """Plain Coulomb friction at the fitted mu0 (< 1) cannot hold a 135 deg slope with the rotors
     off (tan 45 deg = 1 needed); the adhesive shear does, and mu_eff stands for mu0 N + A/4 per pad."""
-    weight = 1.131 * GRAVITY
+    weight = nominal_mass_kg() * GRAVITY
     c = VehicleParams().contact
     assert c.pad_friction < 1.0 < c.pad_friction + c.pad_adhesion_n / (weight * np.cos(np.pi / 4))
     coulomb = QuadSim(apply_overrides(VehicleParams(), {"pad_adhesion_n": 0.0}))
@@ -116,7 +111,7 @@ def test_135_slope_with_rotors_off_needs_adhesion():
 
 
 def test_wall_adhesion_lowers_the_thrust_needed():
-    weight = 1.131 * GRAVITY
+    weight = nominal_mass_kg() * GRAVITY
     sticky = QuadSim(apply_overrides(VehicleParams(), {"pad_friction": 1.0, "pad_adhesion_n": 0.5 * weight}))
     command = command_for_thrust(sticky, 0.7 * weight, perched_gain(sticky))  # mu N + A = 1.2 W
     set_perched(sticky, 90.0, command)

@@ -16,10 +16,10 @@ import pytest
 
 import perch_gym  # noqa: F401  (registers the ids)
 from perch_gym.envs.observation import OBS_SLICES
+from perch_gym.envs.task import TaskConfig
 from perch_gym.frames import plane_rotation
 from perch_gym.sim import QuadSim
-
-WALL, GROUND = "perch_gym/PerchWall-v0", "perch_gym/PerchGround-v0"
+from tests.helpers import ANY_INCLINE, GROUND, WALL
 
 
 def _plane_from_body(obs: np.ndarray) -> np.ndarray:
@@ -28,7 +28,7 @@ def _plane_from_body(obs: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("incline", [0.0, 45.0, 90.0, 135.0, 180.0])
 def test_start_attitude_one_is_the_perched_attitude(incline):
-    env = gym.make("perch_gym/Perch-v0", incline_deg=incline, start_attitude=1.0, reset_noise_scale=0.0)
+    env = gym.make(ANY_INCLINE, incline_deg=incline, start_attitude=1.0, reset_noise_scale=0.0)
     obs, _ = env.reset(seed=0)
     np.testing.assert_allclose(_plane_from_body(obs), np.eye(3), atol=1e-6)
 
@@ -36,7 +36,7 @@ def test_start_attitude_one_is_the_perched_attitude(incline):
 @pytest.mark.parametrize("fraction", [0.0, 0.3, 0.5, 0.8])
 def test_body_axis_turns_that_fraction_of_the_incline_about_plane_x(fraction):
     incline = 120.0
-    env = gym.make("perch_gym/Perch-v0", incline_deg=incline, start_attitude=fraction, reset_noise_scale=0.0)
+    env = gym.make(ANY_INCLINE, incline_deg=incline, start_attitude=fraction, reset_noise_scale=0.0)
     obs, _ = env.reset(seed=0)
     rotation = _plane_from_body(obs)
     world_from_body = plane_rotation(incline, 0.0) @ rotation
@@ -78,7 +78,8 @@ def test_a_turned_start_can_be_near_where_a_level_one_cannot(env_id):
         obs, info = env.reset(seed=seed)
         np.testing.assert_array_equal(obs[OBS_SLICES["guard_contacts"]], 0.0)
         assert env.unwrapped.sim.data.ncon == 0, "the start must not touch the board"
-        assert info["position"][2] == pytest.approx(-0.2, abs=math.sqrt(3) * 0.3 * 0.03 + 1e-9)
+        noise = 0.3 * TaskConfig.start_position_noise_m  # reset_noise_scale x the per-axis amplitude
+        assert info["position"][2] == pytest.approx(-0.2, abs=math.sqrt(3) * noise + 1e-9)
 
 
 def test_configure_start_checks_every_knob_and_leaves_a_bad_request_undone():

@@ -10,9 +10,9 @@ import perch_gym
 from perch_gym.control import ACTION_TYPES
 from perch_gym.envs.task import REWARD_TERMS
 from perch_gym.vector import PerchVectorEnv
+from tests.helpers import CEILING
 
 N = 8
-CEILING = "perch_gym/PerchCeiling-v0"
 
 
 def make_vec(env_id=CEILING, n=N, **kwargs):
