@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 
 from perch_gym import control
+from perch_gym.params import GRAVITY, RotorParams
 from perch_gym.physics.rotor import thrust_fraction
 from perch_gym.sim import QuadSim
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+ROTOR = RotorParams()
+MAX_THRUST_N = ROTOR.max_thrust_n  # one rotor at full command, free air
+# allocate's rotor limits after the mixer: max thrust, reverse/forward ratio, ESC deadband.
+LIMITS = (MAX_THRUST_N, ROTOR.reverse_thrust_ratio, ROTOR.deadband)
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +50,7 @@ def test_allocation_delivers_the_wrench_inside_the_limits(fast_sim, collective):
     limit, curve = fast_sim.params.rotor.max_thrust_n, fast_sim.params.rotor.thrust_curve
     torque = np.array([0.05, -0.03, 0.01])
     out = np.empty(4)
-    control.allocate(collective, torque, np.linalg.inv(fast_sim.mixer), limit, 1.0, 0.06, curve, out)
+    control.allocate(collective, torque, np.linalg.inv(fast_sim.mixer), *LIMITS, curve, out)
     wrench = fast_sim.mixer @ thrusts_of(out, curve, limit)  # the ESC curve inverted: thrust-linear
     np.testing.assert_allclose(wrench, [collective * 4 * limit, *torque], rtol=1e-9, atol=1e-12)
 
@@ -57,7 +62,7 @@ def test_allocation_keeps_one_direction_and_range(fast_sim, collective):
     inv = np.linalg.inv(fast_sim.mixer)
     for _ in range(200):
         torque = rng.normal(0.0, 0.5, 3)
-        control.allocate(collective, torque, inv, 6.93, 1.0, 0.06, 0.4, out)
+        control.allocate(collective, torque, inv, *LIMITS, ROTOR.thrust_curve, out)
         assert np.all(np.abs(out) <= 1.0)
         assert np.all(out * np.sign(collective) >= 0.0)  # never a rotor the other way
 
@@ -65,22 +70,26 @@ def test_allocation_keeps_one_direction_and_range(fast_sim, collective):
 def test_allocation_inside_range_is_exact(fast_sim):
     out = np.empty(4)
     torque = np.array([0.02, -0.01, 0.005])
-    for curve in (0.0, 0.4, 1.0):
-        control.allocate(0.4, torque, np.linalg.inv(fast_sim.mixer), 6.93, 1.0, 0.06, curve, out)
-        wrench = fast_sim.mixer @ thrusts_of(out, curve, 6.93)
-        np.testing.assert_allclose(wrench, [0.4 * 4 * 6.93, *torque], rtol=1e-9, atol=1e-12)
+    for curve in (0.0, 0.4, 1.0):  # THR_MDL_FAC's range and a middle value
+        control.allocate(0.4, torque, np.linalg.inv(fast_sim.mixer), *LIMITS, curve, out)
+        wrench = fast_sim.mixer @ thrusts_of(out, curve, MAX_THRUST_N)
+        np.testing.assert_allclose(wrench, [0.4 * 4 * MAX_THRUST_N, *torque], rtol=1e-9, atol=1e-12)
 
 
 def test_deadband_collective_stops_all_motors(fast_sim):
     out = np.ones(4)
     inv = np.linalg.inv(fast_sim.mixer)
-    control.allocate(0.03, np.array([0.1, 0.1, 0.1]), inv, 6.93, 1.0, 0.06, 0.0, out)
+    # Deadband and ESC curve are this test's inputs (0.06 as RotorParams, THR_MDL_FAC 0.4 for
+    # round numbers): the commands below are worked out by hand from them.
+    deadband, curve = 0.06, 0.4
+    limits = (MAX_THRUST_N, ROTOR.reverse_thrust_ratio, deadband)
+    control.allocate(0.03, np.array([0.1, 0.1, 0.1]), inv, *limits, 0.0, out)
     assert np.all(out == 0.0)
     # The deadband is on the ESC command: with THR_MDL_FAC 0.4 a 0.03 thrust fraction is a
     # 0.048 command (inside 0.06, stops) and 0.04 a 0.064 command (outside, runs).
-    control.allocate(0.03, np.zeros(3), inv, 6.93, 1.0, 0.06, 0.4, out)
+    control.allocate(0.03, np.zeros(3), inv, *limits, curve, out)
     assert np.all(out == 0.0)
-    control.allocate(0.04, np.zeros(3), inv, 6.93, 1.0, 0.06, 0.4, out)
+    control.allocate(0.04, np.zeros(3), inv, *limits, curve, out)
     np.testing.assert_allclose(out, 2 * 0.04 / (0.6 + math.sqrt(0.36 + 1.6 * 0.04)), rtol=1e-12)
 
 
@@ -133,7 +142,7 @@ def test_plane_thrust_axis_matches_paper_eq2():
 
 
 def test_two_solution_choice_prefers_current_attitude():
-    f = np.array([0.0, 3.0, 9.81])
+    f = np.array([0.0, 3.0, GRAVITY])
     thrust, axis = control.choose_thrust_attitude(f, np.array([0.0, 0.0, 1.0]))
     assert thrust > 0 and axis @ f > 0
     thrust, axis = control.choose_thrust_attitude(f, np.array([0.0, 0.0, -1.0]))

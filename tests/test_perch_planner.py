@@ -11,10 +11,10 @@ from perch_gym.baselines import flatness
 from perch_gym.baselines.minco import MincoTrajectory
 from perch_gym.baselines.perch_planner import PerchPlan, PerchPlanner, PlannerConfig
 from perch_gym.baselines.perch_problem import PerchProblem
-from perch_gym.params import GRAVITY
+from perch_gym.params import GRAVITY, nominal_mass_kg
 from tests.gradcheck import assert_gradient, central_difference
 
-MASS_KG = 1.131  # paper's vehicle; passed explicitly so no MJCF is needed
+MASS_KG = nominal_mass_kg()  # the vehicle's, from quadrotor.xml (paper: 1.131 kg); passed explicitly
 
 
 def test_planner_config_rejects_bad_s() -> None:

@@ -9,9 +9,9 @@ import pytest
 
 from perch_gym.baselines.perch_problem import PerchLimits, PerchProblem
 from perch_gym.frames import plane_rotation
-from perch_gym.params import GRAVITY
+from perch_gym.params import GRAVITY, RotorParams, nominal_mass_kg
 
-MASS_KG = 1.131  # paper's vehicle; passed explicitly so no MJCF is needed
+MASS_KG = nominal_mass_kg()  # the vehicle's, from quadrotor.xml (paper: 1.131 kg); passed explicitly
 
 
 def test_plane_frame_matches_design() -> None:
@@ -32,7 +32,7 @@ def test_problem_geometry_and_cases() -> None:
     assert [PerchProblem(incline_deg=a, mass_kg=MASS_KG).case for a in (0, 59, 60, 120, 121, 180)] == list(
         "bbaacc"
     )
-    assert wall.max_thrust() == pytest.approx(4 * 6.93 / MASS_KG, rel=1e-3)  # ~24.5 m/s^2
+    assert wall.max_thrust() == pytest.approx(4 * RotorParams().max_thrust_n / MASS_KG, rel=1e-3)  # ~24.5
     with pytest.raises(ValueError, match="incline_deg"):
         PerchProblem(incline_deg=190.0)
     with pytest.raises(ValueError, match="mass_kg"):

@@ -5,11 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.params import GRAVITY, PowerParams, ProximityParams, RotorParams
+from perch_gym.params import GRAVITY, DragParams, PowerParams, ProximityParams, RotorParams, nominal_mass_kg
 from perch_gym.physics import power, proximity, rotor, wind
 
 R = RotorParams()
 P = ProximityParams()
+PAPER_MASS_KG = 1.131  # paper (Zou et al.): the vehicle's mass, for the checks against its figures
 
 
 @pytest.mark.parametrize(
@@ -90,9 +91,9 @@ def test_rotor_gain_picks_inflow_side_by_spin_direction():
 
 
 def test_rotor_constants_give_paper_thrust_to_weight():
-    # Paper: thrust-to-weight 2.5 for 1.131 kg -> 6.93 N per rotor.
+    # The point of the test, the paper's figures: thrust-to-weight 2.5 for 1.131 kg -> 6.93 N per rotor.
     assert R.max_thrust_n == pytest.approx(6.93, rel=0.01)
-    assert 4 * R.max_thrust_n / (1.131 * 9.81) == pytest.approx(2.5, rel=0.01)
+    assert 4 * R.max_thrust_n / (PAPER_MASS_KG * GRAVITY) == pytest.approx(2.5, rel=0.01)
 
 
 @pytest.mark.parametrize("curve", [0.0, 0.4, 1.0])
@@ -116,16 +117,17 @@ def test_esc_curve_inverse_round_trips(curve):
 
 def test_default_esc_curve_puts_hover_at_the_paper_throttle():
     """T/W = 2.5 means hover at thrust fraction 0.4; the paper hovers at throttle 0.5 (Fig. 8)."""
-    hover_fraction = 1.131 * GRAVITY / (4 * R.max_thrust_n)
+    hover_fraction = PAPER_MASS_KG * GRAVITY / (4 * R.max_thrust_n)
     assert rotor.command_for_fraction(hover_fraction, R.thrust_curve) == pytest.approx(0.5, abs=0.005)
 
 
 def test_deadband_and_clipping():
     k = R.thrust_curve
-    assert rotor.target_speed(0.05, R.max_speed_rad_s, 0.06, k) == 0.0
-    assert rotor.target_speed(-0.059, R.max_speed_rad_s, 0.06, k) == 0.0
-    assert rotor.target_speed(3.0, R.max_speed_rad_s, 0.06, k) == R.max_speed_rad_s
-    assert rotor.target_speed(-3.0, R.max_speed_rad_s, 0.06, k) == -R.max_speed_rad_s
+    db = R.deadband
+    assert rotor.target_speed(db - 0.01, R.max_speed_rad_s, db, k) == 0.0
+    assert rotor.target_speed(-(db - 0.001), R.max_speed_rad_s, db, k) == 0.0
+    assert rotor.target_speed(3.0, R.max_speed_rad_s, db, k) == R.max_speed_rad_s
+    assert rotor.target_speed(-3.0, R.max_speed_rad_s, db, k) == -R.max_speed_rad_s
 
 
 def test_first_order_lag_is_exact_exponential():
@@ -156,23 +158,25 @@ def test_reversal_dead_time_then_lag():
 
 def test_no_dead_time_when_rotor_stopped():
     dt = 0.002
-    omega, left = rotor.step_speed(10.0, 0.0, -2000.0, dt, math.exp(-dt / 0.03), 0.05, 158.5)
+    stopped = R.stopped_speed_ratio * R.max_speed_rad_s  # 10 rad/s is below it: counts as stopped
+    lag = math.exp(-dt / R.motor_time_constant_s)
+    omega, left = rotor.step_speed(10.0, 0.0, -2000.0, dt, lag, R.reversal_dead_time_s, stopped)
     assert omega < 0.0 and left == 0.0
 
 
 def test_hover_power_follows_momentum_theory_scaling():
     """Shaft power at hover ~ (m g)^1.5 / sqrt(k_f^3 / k_m^2): check the exponents, not the anchor."""
-    pw = PowerParams()
-    eta = power.calibrated_efficiency(R, pw, 1.131)
+    pw, mass = PowerParams(), nominal_mass_kg()
+    eta = power.calibrated_efficiency(R, pw, mass)
     assert 0.4 < eta < 0.9  # a plausible motor x ESC x propeller-drive efficiency for 517 W
     fixed = pw.avionics_power_w + 4 * pw.no_load_power_w  # avionics + four motors' no-load losses
     rotors = lambda m: power.hover_power(R, pw, m, eta) - fixed  # noqa: E731
     assert rotors(1.5) / rotors(1.0) == pytest.approx(1.5**1.5, rel=1e-12)
     stiffer = RotorParams(thrust_coeff=2.0 * R.thrust_coeff)  # k_m = k_f * torque_to_thrust doubles too
-    ratio = (power.hover_power(stiffer, pw, 1.131, eta) - fixed) / rotors(1.131)
+    ratio = (power.hover_power(stiffer, pw, mass, eta) - fixed) / rotors(mass)
     assert ratio == pytest.approx(2.0 / 2.0**1.5, rel=1e-12)  # k_m w^3 with w ~ k_f^-1/2
-    w = power.hover_speed(R, 1.131)
-    assert 4 * R.thrust_coeff * w**2 == pytest.approx(1.131 * 9.81, rel=1e-12)
+    w = power.hover_speed(R, mass)
+    assert 4 * R.thrust_coeff * w**2 == pytest.approx(mass * GRAVITY, rel=1e-12)
     assert power.shaft_power(-w, R.torque_coeff) == power.shaft_power(w, R.torque_coeff)
 
 
@@ -203,7 +207,7 @@ def test_hover_power_and_efficiency_keep_their_bits(mass):
 
 def test_ceiling_effect_saves_power_as_gain_to_minus_1_5():
     # Same thrust with gain g needs speed / sqrt(g) -> shaft power / g^1.5.
-    w = power.hover_speed(R, 1.131)
+    w = power.hover_speed(R, nominal_mass_kg())
     gain = 1.3
     ratio = power.shaft_power(w / math.sqrt(gain), R.torque_coeff) / power.shaft_power(w, R.torque_coeff)
     assert ratio == pytest.approx(gain**-1.5, rel=1e-12)
@@ -212,7 +216,9 @@ def test_ceiling_effect_saves_power_as_gain_to_minus_1_5():
 def test_drag_formula_with_wind():
     out = np.zeros(3)
     v, w = np.array([1.0, -2.0, 0.5]), np.array([3.0, 0.0, 0.0])
-    wind.drag_force(v, w, 0.5 * 1.225 * 0.03, out)
+    d = DragParams()
+    wind.drag_force(v, w, 0.5 * d.air_density * d.drag_area_m2, out)
     rel = v - w
-    np.testing.assert_allclose(out, -0.5 * 1.225 * 0.03 * np.linalg.norm(rel) * rel, rtol=1e-12)
+    expected = -0.5 * d.air_density * d.drag_area_m2 * np.linalg.norm(rel) * rel
+    np.testing.assert_allclose(out, expected, rtol=1e-12)
     np.testing.assert_allclose(wind.wind_vector(5.0, 90.0), [0.0, 5.0, 0.0], atol=1e-12)

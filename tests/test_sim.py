@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.params import GRAVITY, VehicleParams, apply_overrides
+from perch_gym.params import GRAVITY, VehicleParams, apply_overrides, nominal_mass_kg
 from perch_gym.physics import power, proximity
 from perch_gym.physics.rotor import command_for_fraction
 from perch_gym.sim import QuadSim, compute_n_substeps
@@ -53,7 +53,8 @@ def test_drag_slows_a_falling_vehicle():
         sim.set_plane(0.0)
         sim.reset(np.array([0.0, 0.0, 1.5]), LEVEL, velocity=np.array([0.0, 0.0, -3.0]), rotor_speed=0.0)
         sim.step(np.zeros(4), 2)
-    expected = 0.5 * 1.225 * 0.03 * 9.0 / draggy.mass_kg  # m/s^2 at 3 m/s
+    d = draggy.params.drag
+    expected = 0.5 * d.air_density * d.drag_area_m2 * 9.0 / draggy.mass_kg  # m/s^2 at 3 m/s
     dv = (draggy.data.qvel[2] - plain.data.qvel[2]) / draggy.time_s
     assert dv == pytest.approx(expected, rel=0.05)
 
@@ -100,7 +101,7 @@ def test_ground_effect_over_the_floor():
     radius = sim.params.rotor.prop_radius_m
     sim.set_plane(0.0)
     floor_top = -0.001  # scene.xml
-    height = floor_top + 2.0 * radius - 0.03  # rotor disks (0.03 m above the CoM) 2 R above the floor
+    height = floor_top + 2.0 * radius - sim.rotor_height_m  # rotor disks (above the CoM) 2 R above the floor
     sim.reset(np.array([0.0, 0.0, height]), LEVEL, rotor_speed=2000.0)
     _, down = sim.rotor_ranges()
     np.testing.assert_allclose(down, 2.0 * radius, rtol=1e-9)
@@ -131,7 +132,8 @@ def test_free_air_hover_power_is_517_w():
     sim = QuadSim()
     hover = hover_command(sim)
     vertical_acceleration(sim, hover, seconds=0.2)
-    assert sim.power_w() == pytest.approx(517.0, rel=0.02)  # paper, docs/physics.md +-2%
+    # The point of the test: the paper's free-air hover power, 517 W (docs/physics.md: +-2%).
+    assert sim.power_w() == pytest.approx(517.0, rel=0.02)
     assert sim.hover_power_w == pytest.approx(517.0, rel=1e-9)
 
 
@@ -147,21 +149,26 @@ def test_energy_integrates_power():
     sim = QuadSim()
     hover = hover_command(sim)
     vertical_acceleration(sim, hover, seconds=1.0)
-    assert sim.energy_j == pytest.approx(517.0 * 1.0, rel=0.02)
+    assert sim.energy_j == pytest.approx(sim.hover_power_w * 1.0, rel=0.02)  # 1 s at hover power
 
 
 def test_mass_override_scales_mass_inertia_and_hover_power():
-    sim = QuadSim(mass_kg=1.3)
+    nominal, sim = QuadSim(), QuadSim(mass_kg=1.3)
+    scale = 1.3 / nominal_mass_kg()
     assert sim.model.body_subtreemass[sim.body_id] == pytest.approx(1.3)
-    np.testing.assert_allclose(sim.inertia, np.array([0.0065, 0.0065, 0.012]) * 1.3 / 1.131, rtol=1e-9)
+    np.testing.assert_allclose(sim.inertia, nominal.inertia * scale, rtol=1e-9)
     # Shaft power ~ thrust^1.5 at the same drivetrain efficiency; avionics and no-load losses fixed.
-    fixed = 20.0 + 4 * sim.params.power.no_load_power_w
-    assert sim.hover_power_w == pytest.approx(fixed + (517.0 - fixed) * (1.3 / 1.131) ** 1.5, rel=1e-6)
+    pw = sim.params.power
+    fixed = pw.avionics_power_w + 4 * pw.no_load_power_w
+    assert nominal.hover_power_w == pytest.approx(pw.hover_power_target_w, rel=1e-9)
+    rotors = pw.hover_power_target_w - fixed  # the nominal vehicle's shaft power / efficiency
+    assert sim.hover_power_w == pytest.approx(fixed + rotors * scale**1.5, rel=1e-6)
 
 
 def test_hover_speed_formula():
     rotor = VehicleParams().rotor
-    assert power.hover_speed(rotor, 1.131) == pytest.approx(2005.0, rel=0.01)  # docs/physics.md ~2,000 rad/s
+    # The point of the test: the documented hover speed (docs/physics.md, RotorParams: ~2,000 rad/s).
+    assert power.hover_speed(rotor, nominal_mass_kg()) == pytest.approx(2005.0, rel=0.01)
 
 
 @pytest.mark.parametrize("control_dt, physics_dt", [(0.011, 0.002), (0.01, 0.0), (0.001, 0.002)])
@@ -176,7 +183,8 @@ def test_wind_pushes_a_vehicle_at_rest():
     sim.set_wind(np.array([5.0, 0.0, 0.0]))  # the paper's 5 m/s fan
     sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)
     sim.step(np.zeros(4), 2)
-    expected = 0.5 * 1.225 * 0.03 * 25.0 / sim.mass_kg  # m/s^2 along the wind
+    d = sim.params.drag
+    expected = 0.5 * d.air_density * d.drag_area_m2 * 25.0 / sim.mass_kg  # m/s^2 along the wind
     assert sim.data.qvel[0] / sim.time_s == pytest.approx(expected, rel=0.02)
 
 
