@@ -1,5 +1,6 @@
 """The perch-gym command line: each subcommand runs and writes what it says."""
 
+import argparse
 import json
 import subprocess
 import sys
@@ -7,16 +8,35 @@ import sys
 import imageio.v2 as imageio
 import pytest
 
-from perch_gym.cli import main
+from perch_gym import cli
+from perch_gym.cli import build_parser, main
+from perch_gym.params import PowerParams
 
 
-def test_help_lists_subcommands(capsys):
+def subcommands() -> dict[str, str]:
+    """Every subcommand the parser defines, with its help line (read from the parser, not typed here)."""
+    (action,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return {choice.dest: choice.help for choice in action._choices_actions}
+
+
+def test_help_lists_every_subcommand(capsys):
+    commands = subcommands()
+    # Every cmd_* function of perch_gym/cli.py is reachable as a subcommand of its name.
+    assert {name[4:].replace("_", "-") for name in vars(cli) if name.startswith("cmd_")} == set(commands)
     with pytest.raises(SystemExit) as exit_info:
         main(["--help"])
     assert exit_info.value.code == 0
-    out = capsys.readouterr().out
-    for command in ("benchmark", "demo", "perf", "plan", "scenes"):
-        assert command in out
+    out = "".join(capsys.readouterr().out.split())  # argparse wraps (and hyphen-breaks) the help lines
+    for command, help_line in commands.items():
+        assert help_line and command + "".join(help_line.split()) in out, command
+
+
+@pytest.mark.parametrize("command", sorted(subcommands()))
+def test_every_subcommand_has_its_own_help(capsys, command):
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--help"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: perch-gym {command}")
 
 
 def test_demo_writes_results_and_video(tmp_path):
@@ -41,7 +61,8 @@ def test_demo_writes_results_and_video(tmp_path):
     assert code == 0
     result = json.loads((tmp_path / "demo.json").read_text())
     assert result["crashed"] is False and result["seconds_flown"] == pytest.approx(1.5, abs=0.011)
-    assert abs(result["mean_power_w"] - 517.0) < 0.05 * 517.0  # hovering most of the time
+    hover_w = PowerParams().hover_power_target_w  # the nominal vehicle's free-air hover power
+    assert abs(result["mean_power_w"] - hover_w) < 0.05 * hover_w  # hovering most of the time
     assert (tmp_path / "demo.md").read_text().startswith("| quantity")
     assert (tmp_path / "demo.png").stat().st_size > 1000
     frames = imageio.mimread(str(video))
@@ -99,6 +120,8 @@ def test_perf_outputs_from_results(tmp_path):
         "vector_sync_2_envs_steps_per_s": 10000.0,
         "sb3_subproc_2_workers_steps_per_s": None,
         "planning_ms": "unavailable: test",
+        # mpc_timings' keys: the MPC's solve time is reported here (test_mpc.py times nothing).
+        "mpc_ms": {"cycles": 412, "median_ms": 0.61, "p99_ms": 1.9, "max_ms": 2.75, "infeasible_cycles": 3},
     }
     paths = perf.write_perf_outputs(results, tmp_path)
     assert [p.name for p in paths] == ["perf.json", "perf.md", "perf.png"]
@@ -107,5 +130,7 @@ def test_perf_outputs_from_results(tmp_path):
     assert f"/ HoverAviary ({perf.HOVER_AVIARY_STEPS_PER_S:,.0f})" in table.splitlines()[0]
     assert "| env step, rates | 1.81e+04 | 0.4525 | 10 |" in table
     assert "SB3" not in table and "MINCO" not in table
+    assert "Perching MPC solve time per cycle, closed loop (ms)" in table
+    assert "| 412 | 0.61 | 1.9 | 2.75 | 3 |" in table
     assert json.loads((tmp_path / "perf.json").read_text()) == results
     assert (tmp_path / "perf.png").stat().st_size > 1000

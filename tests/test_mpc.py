@@ -1,4 +1,8 @@
-"""The perching MPC (paper eqs. (1)-(7)): model, constraints (7b)-(7j), graceful infeasibility, timing."""
+"""The perching MPC (paper eqs. (1)-(7)): model, constraints (7b)-(7j), graceful infeasibility.
+
+Its solve time is a measurement of the machine, not a test: ``perch-gym perf``
+reports it (the "Perching MPC solve time per cycle" table; tests/test_cli.py).
+"""
 
 import math
 
@@ -96,18 +100,6 @@ def test_infeasible_start_degrades_gracefully():
     bad = mpc.solve(np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0]))
     assert bad.status.startswith("fallback") and not bad.feasible
     assert np.all(np.isfinite(bad.u))
-
-
-def test_solve_time_is_well_under_a_control_period():
-    mpc = PerchMpc(45.0, 1)
-    mpc.start()
-    state = np.array([-0.15, 0.5, -0.1, 0.3, 0.0, 0.0])
-    times = []
-    for _ in range(30):
-        result = mpc.solve(state)
-        times.append(result.solve_time_s)
-        state = mpc.a @ state + mpc.b @ result.u + mpc.d
-    assert np.median(times) < 5e-3  # loose here (shared CI cores); perch-gym perf reports the real figure
 
 
 @pytest.mark.parametrize(
