@@ -2,6 +2,7 @@
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -212,28 +213,43 @@ def test_results_validate_against_the_schema_and_hold_every_output(first_run):
     assert not list(out.rglob(".*.tmp*"))  # no temporary file left behind
 
 
-def test_same_seed_same_results_across_worker_counts_and_resume_recomputes_nothing(first_run, tmp_path):
+def test_resume_recomputes_nothing_and_only_the_missing_or_torn_episodes(first_run, tmp_path):
+    out, outcome = first_run
+    assert outcome.computed == 2 * 2 * 2 * 2 + 2 * 2  # + hovering references
+    run = tmp_path / "run"
+    shutil.copytree(out, run)  # resume a copy: the first run's folder stays as it wrote it
+    resumed = run_benchmark(small_config(run, resume=True), progress=False)
+    assert resumed.computed == 0 and resumed.cached == outcome.computed
+    assert resumed.results["records"] == outcome.results["records"]
+    # an interrupted run: two episodes missing, one cache file torn; only those three run again
+    files = sorted((run / "episodes").glob("*.json"))
+    files[0].unlink()
+    files[1].unlink()
+    files[2].write_text('{"task": {')
+    again = run_benchmark(small_config(run, resume=True), progress=False)
+    assert again.computed == 3
+    assert without_timings(again.results["records"]) == without_timings(outcome.results["records"])
+    fewer_gusts = run_benchmark(small_config(run, resume=True, gust_episodes=1), progress=False)
+    assert fewer_gusts.computed == 0 and fewer_gusts.cached == 2 * 2 * 2 + 2 * 2 * 1 + 2 * 1
+    assert all(r["episodes"] == 1 for r in fewer_gusts.results["records"] if r["condition"] == "gust")
+    # Another seed: the episodes of the same policy, incline and index in the cache are not reused.
+    small = {"policies": (HOLD_START,), "inclines": (0.0,), "episodes": 1, "wind": False}
+    other_seed = run_benchmark(small_config(run, resume=True, seed=4, **small), progress=False)
+    assert other_seed.cached == 0 and other_seed.computed == 1
+
+
+# Two more whole runs (~35 s on 2 loaded cores; a small two-worker run costs ~18 s of worker start-up).
+# By default: resume above, and what the equality rests on, each episode seeded by its name alone
+# (test_episode_seeds_depend_on_every_part_of_the_name) and a seeded episode repeating (test_env.py).
+@pytest.mark.slow
+def test_same_seed_same_results_across_worker_counts_and_another_request_reuses_nothing(first_run, tmp_path):
     out, outcome = first_run
     parallel = run_benchmark(small_config(tmp_path, workers=2), progress=False)
     assert parallel.computed == outcome.computed == 2 * 2 * 2 * 2 + 2 * 2  # + hovering references
     assert without_timings(parallel.results["records"]) == without_timings(outcome.results["records"])
     assert parallel.results["aggregates"] == outcome.results["aggregates"]
-    resumed = run_benchmark(small_config(tmp_path, resume=True), progress=False)
-    assert resumed.computed == 0 and resumed.cached == parallel.computed
-    assert resumed.results["records"] == parallel.results["records"]
-    # an interrupted run: two episodes missing, one cache file torn; only those three run again
-    files = sorted((tmp_path / "episodes").glob("*.json"))
-    files[0].unlink()
-    files[1].unlink()
-    files[2].write_text('{"task": {')
-    again = run_benchmark(small_config(tmp_path, resume=True), progress=False)
-    assert again.computed == 3
-    assert without_timings(again.results["records"]) == without_timings(parallel.results["records"])
     other_seed = run_benchmark(small_config(tmp_path, resume=True, seed=4, wind=False), progress=False)
     assert other_seed.cached == 0  # a different request never reuses another's episodes
-    fewer_gusts = run_benchmark(small_config(tmp_path, resume=True, gust_episodes=1), progress=False)
-    assert fewer_gusts.computed == 0 and fewer_gusts.cached == 2 * 2 * 2 + 2 * 2 * 1 + 2 * 1
-    assert all(r["episodes"] == 1 for r in fewer_gusts.results["records"] if r["condition"] == "gust")
 
 
 def test_a_missing_or_corrupt_policy_file_is_named_and_the_others_are_written(tmp_path, capsys, monkeypatch):

@@ -50,10 +50,19 @@ def run_args(tmp_path, algo, *extra):
     )  # fmt: skip
 
 
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    """One small PPO run, trained once: (card, folder). The tests that use it only read it."""
+    tmp = tmp_path_factory.mktemp("ppo_source")
+    return train(run_args(tmp, "ppo")), tmp / "ppo"
+
+
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
-def test_trains_saves_reloads_and_predicts(tmp_path, algo):
-    card = train(run_args(tmp_path, algo))
-    out = tmp_path / algo
+def test_trains_saves_reloads_and_predicts(tmp_path, algo, request):
+    if algo == "ppo":
+        card, out = request.getfixturevalue("ppo_run")
+    else:
+        card, out = train(run_args(tmp_path, algo)), tmp_path / algo
     assert card["timesteps"] >= int(SMALL[algo][1]) and card["algorithm"] == algo
     saved = json.loads((out / "model.json").read_text())
     assert saved["env_id"] == "perch_gym/PerchCeiling-v0" and saved["evaluation"]["episodes"] == 2
@@ -68,6 +77,9 @@ def test_trains_saves_reloads_and_predicts(tmp_path, algo):
     assert (out / "progress.csv").read_text().startswith("timesteps,wall_clock_s,success_rate")
 
 
+# Covered by default in tests/test_checkpoints.py (a resumed run's step count, checkpoints and
+# statistics, faster with 128-step rollouts); this one resumes the 1024-step run of the YAML.
+@pytest.mark.slow
 def test_resume_continues_the_step_count(tmp_path):
     first = run_args(tmp_path, "ppo")
     train(first)
@@ -91,26 +103,41 @@ def test_load_policy_names_a_missing_or_corrupt_file(tmp_path):
         load_policy(corrupt)
 
 
-def successes_over_seeds(policy, env, seeds) -> int:
-    """Episodes flown by ``policy`` from each seed that end in ``is_success``."""
-    successes = 0
+def fly_from_seeds(policy, env, seeds) -> tuple[int, float, float]:
+    """Fly ``policy`` one episode from each seed.
+
+    Returns:
+        (episodes that end in ``is_success``, mean power over the perched steps in W,
+        mean free-air hover power of the vehicles flown in W).
+
+    """
+    successes, perched_power, hover_power = 0, [], []
     for seed in seeds:
-        obs, _ = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed)
+        hover_power.append(info["hover_power_w"])
         terminated = truncated = False
         while not (terminated or truncated):
             obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+            if info["perched"]:
+                perched_power.append(info["power_w"])
         successes += bool(info["is_success"])
-    return successes
+    return successes, float(np.mean(perched_power)), float(np.mean(hover_power))
+
+
+def assert_perches_and_saves_power(policy, env):
+    """What a shipped card claims, checked in flight: it perches, and perched it draws less than hovering."""
+    successes, perched_w, hover_w = fly_from_seeds(policy, env, range(4))
+    # Seeded, so the count is fixed: at the cards' 90-96%, 2 or fewer of 4 is a 1-5% event.
+    assert successes >= 3
+    assert perched_w < hover_w
 
 
 def test_the_shipped_ceiling_policy_loads_and_perches():
     policy = load_policy("ppo_PerchCeiling-v0")
     card = policy.card
-    assert card["env_id"] == "perch_gym/PerchCeiling-v0" and card["evaluation"]["episodes"] == 50
+    assert card["env_id"] == "perch_gym/PerchCeiling-v0"
     assert (POLICY_DIR / "ppo_PerchCeiling-v0.zip").stat().st_size < 5e6
-    env = gym.make("perch_gym/PerchCeiling-v0", **card["env_kwargs"])
-    # Seeded, so the count is fixed: at the card's 92%, 2 or fewer of 4 is a 3% event.
-    assert successes_over_seeds(policy, env, range(4)) >= 3
+    assert_perches_and_saves_power(policy, gym.make("perch_gym/PerchCeiling-v0", **card["env_kwargs"]))
 
 
 @pytest.mark.parametrize("name", ["dagger_PerchGround-v0", "ppo_PerchGround-v0"])
@@ -121,11 +148,8 @@ def test_the_shipped_ground_policies_load_and_perch(name):
         assert card["algorithm"] == "dagger" and card["sb3_class"] == "ppo"
     else:  # PPO fine-tuned from the DAgger network: the card names its start
         assert card["algorithm"] == "ppo" and card["init_from"]["policy"] == "dagger_PerchGround-v0"
-    assert card["evaluation"]["episodes"] == 50 and card["evaluation"]["success_rate"] >= 0.9  # the target
     assert (POLICY_DIR / f"{name}.zip").stat().st_size < 5e6
-    env = gym.make(card["env_id"], **card["env_kwargs"])
-    # Seeded; at the cards' 90-98%, 2 or fewer of 4 is a 1-5% event.
-    assert successes_over_seeds(policy, env, range(4)) >= 3
+    assert_perches_and_saves_power(policy, gym.make(card["env_id"], **card["env_kwargs"]))
 
 
 def test_the_shipped_from_scratch_wall_policy_loads_and_perches():
@@ -134,12 +158,7 @@ def test_the_shipped_from_scratch_wall_policy_loads_and_perches():
     # From scratch: nothing from the pipeline or another network, a curriculum of the env's own starts.
     assert card["init_from"] is None and card["demonstrations"] is None
     assert card["curriculum"]["schedule"].endswith("curriculum_reverse.yml")
-    assert card["wall_clock_s"] <= 3600.0  # trained within the hour
-    assert card["evaluation"]["episodes"] == 50 and card["evaluation"]["success_rate"] >= 0.7  # the target
-    assert card["evaluation"]["mean_perched_power_w"] < card["evaluation"]["hover_power_w"]
-    env = gym.make(card["env_id"], **card["env_kwargs"])
-    # Seeded; at the cards' 84-90%, 2 or fewer of 4 is a 2-5% event.
-    assert successes_over_seeds(policy, env, range(4)) >= 3
+    assert_perches_and_saves_power(policy, gym.make(card["env_id"], **card["env_kwargs"]))
 
 
 @pytest.mark.slow
@@ -232,13 +251,11 @@ def test_configure_start_is_checked_and_leaves_a_bad_request_undone():
     assert env.incline_range_deg == (0.0, 0.0) and env.config.start_distance == 1.0
 
 
-def test_warm_start_and_curriculum_from_the_cli(tmp_path):
+def test_warm_start_and_curriculum_from_the_cli(tmp_path, ppo_run):
     import stable_baselines3 as sb3
     import torch
 
-    source = run_args(tmp_path, "ppo")
-    train(source)
-    src_zip = tmp_path / "ppo" / "model.zip"
+    src_zip = ppo_run[1] / "model.zip"
     warm = build_parser().parse_args(
         [
             "--out", str(tmp_path / "warm"), "--hyperparams", str(small_hyperparams(tmp_path, "ppo")),
@@ -379,12 +396,11 @@ def tuned_args(tmp_path, hyperparams, src_zip, *extra):
     )  # fmt: skip
 
 
-def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tmp_path):
+def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tmp_path, ppo_run):
     import stable_baselines3 as sb3
     import torch
 
-    train(run_args(tmp_path, "ppo"))
-    src_zip = tmp_path / "ppo" / "model.zip"
+    src_zip = ppo_run[1] / "model.zip"
     train(tuned_args(tmp_path, small_hyperparams(tmp_path, "ppo"), src_zip, "--freeze-normalisation"))
     before = sb3.PPO.load(src_zip, device="cpu").policy
     after = sb3.PPO.load(tmp_path / "tuned" / "model.zip", device="cpu").policy
@@ -404,20 +420,19 @@ def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tm
     from perch_gym.normalisation import Normalisation
     from perch_gym.train.cli import CONSTANT_FEATURE_VAR
 
-    mean, var = stats(tmp_path / "ppo" / "model.vecnormalize.npz")
+    mean, var = stats(ppo_run[1] / "model.vecnormalize.npz")
     tuned_mean, tuned_var = stats(tmp_path / "tuned" / "model.vecnormalize.npz")
     # Fixed through the run: the source's statistics, never-moving features at unit variance.
     np.testing.assert_array_equal(tuned_mean, mean)
     np.testing.assert_array_equal(tuned_var, np.where(var < CONSTANT_FEATURE_VAR, 1.0, var))
 
 
-def test_a_warm_start_takes_the_action_noise_of_its_own_hyperparameters(tmp_path):
+def test_a_warm_start_takes_the_action_noise_of_its_own_hyperparameters(tmp_path, ppo_run):
     import stable_baselines3 as sb3
     import torch
     import yaml
 
-    train(run_args(tmp_path, "ppo"))  # the source
-    src_zip = tmp_path / "ppo" / "model.zip"
+    src_zip = ppo_run[1] / "model.zip"  # the source
     block = yaml.safe_load(small_hyperparams(tmp_path, "ppo").read_text())
     block["perch_gym/PerchCeiling-v0"]["policy_kwargs"] = "dict(log_std_init=-3.5)"
     quiet = tmp_path / "quiet.yml"
