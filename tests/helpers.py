@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from perch_gym.control import ACTION_MOTORS
 from perch_gym.frames import plane_quaternion
 from perch_gym.physics import rotor
 from perch_gym.sim import QuadSim
@@ -46,7 +47,7 @@ def hold_command(sim: QuadSim, command: float, seconds: float) -> list:
     """Run ``seconds`` at a constant motor command; return per-step (position, pads on board)."""
     history = []
     for _ in range(round(seconds / sim.control_dt)):
-        assert not sim.step(np.full(4, command), 2)
+        assert not sim.step(np.full(4, command), ACTION_MOTORS)
         history.append((sim.plane_frame_state()[0].copy(), sim.contacts().pads_on_board.copy()))
     return history
 

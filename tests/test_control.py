@@ -100,7 +100,7 @@ def test_rates_collective_is_thrust_linear_in_the_sim(collective):
     sim.set_plane(0.0, offset=np.array([0.0, 0.0, 50.0]))  # no surface within 5R
     sim.reset(np.array([0.0, 0.0, 20.0]), LEVEL)
     for _ in range(30):  # 0.3 s = 10 motor time constants
-        sim.step(np.array([collective, 0.0, 0.0, 0.0]), control.ACTION_TYPES.index("rates"))
+        sim.step(np.array([collective, 0.0, 0.0, 0.0]), control.ACTION_RATES)
     total = 4 * collective * sim.params.rotor.max_thrust_n
     assert sim.thrust_n().sum() == pytest.approx(total, rel=1e-3)
     np.testing.assert_allclose(sim.proximity_gain(), 1.0)
@@ -111,7 +111,7 @@ def test_rate_loop_step_response(fast_sim):
     target = 0.5 * control.ControllerGains().max_rate_rad_s[0]  # 3 rad/s roll rate
     rates = []
     for _ in range(100):
-        fast_sim.step(np.array([0.4, 0.5, 0.0, 0.0]), control.ACTION_TYPES.index("rates"))
+        fast_sim.step(np.array([0.4, 0.5, 0.0, 0.0]), control.ACTION_RATES)
         rates.append(fast_sim.data.qvel[3])
     rates = np.array(rates)
     rise = (np.argmax(rates > 0.9 * target) + 1) * fast_sim.control_dt
@@ -125,7 +125,7 @@ def test_attitude_mode_turns_top_side_to_the_plane(fast_sim, incline, seconds):
     """Attitude action (0, 0) = perched attitude: body +z along plane +z within 5 deg."""
     start_in_front(fast_sim, incline)
     for _ in range(round(seconds / fast_sim.control_dt)):
-        fast_sim.step(np.array([0.4, 0.0, 0.0, 0.0]), control.ACTION_TYPES.index("attitude"))
+        fast_sim.step(np.array([0.4, 0.0, 0.0, 0.0]), control.ACTION_ATTITUDE)
         cos_angle = fast_sim.body_rotation()[:, 2] @ fast_sim.plane_rot[:, 2]
         if cos_angle > math.cos(math.radians(5.0)):
             break

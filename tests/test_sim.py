@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from perch_gym.control import ACTION_MOTORS
 from perch_gym.params import GRAVITY, VehicleParams, apply_overrides, nominal_mass_kg
 from perch_gym.physics import power, proximity
 from perch_gym.physics.rotor import command_for_fraction
@@ -19,7 +20,7 @@ def vertical_acceleration(sim, command, seconds=0.5):
     sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=speed_for_command(sim, command))
     v0, t0 = sim.data.qvel[2], sim.time_s
     for _ in range(round(seconds / sim.control_dt)):
-        sim.step(np.full(4, command), 2)
+        sim.step(np.full(4, command), ACTION_MOTORS)
     return (sim.data.qvel[2] - v0) / (sim.time_s - t0)
 
 
@@ -42,7 +43,7 @@ def test_rotors_off_free_fall():
     sim.set_plane(0.0)
     sim.reset(np.array([0.0, 0.0, 1.5]), LEVEL, rotor_speed=0.0)
     for _ in range(30):
-        sim.step(np.zeros(4), 2)
+        sim.step(np.zeros(4), ACTION_MOTORS)
     assert sim.data.qvel[2] / sim.time_s == pytest.approx(-GRAVITY, rel=1e-3)
     assert np.all(sim.thrust_n() == 0.0)
 
@@ -52,7 +53,7 @@ def test_drag_slows_a_falling_vehicle():
     for sim in (plain, draggy):
         sim.set_plane(0.0)
         sim.reset(np.array([0.0, 0.0, 1.5]), LEVEL, velocity=np.array([0.0, 0.0, -3.0]), rotor_speed=0.0)
-        sim.step(np.zeros(4), 2)
+        sim.step(np.zeros(4), ACTION_MOTORS)
     d = draggy.params.drag
     expected = 0.5 * d.air_density * d.drag_area_m2 * 9.0 / draggy.mass_kg  # m/s^2 at 3 m/s
     dv = (draggy.data.qvel[2] - plain.data.qvel[2]) / draggy.time_s
@@ -69,7 +70,7 @@ def _gain_at(incline, h_over_r, ceiling_effect=True, ground_effect=True, reverse
     place_facing_plane(sim, incline, h_over_r * radius, rotor_speed=speed)
     up, _ = sim.rotor_ranges()
     np.testing.assert_allclose(up, h_over_r * radius, rtol=1e-6, atol=1e-9)  # the ray cast saw the board
-    sim.step(np.full(4, -0.5 if reversed_spin else 0.5), 2)
+    sim.step(np.full(4, -0.5 if reversed_spin else 0.5), ACTION_MOTORS)
     return sim.proximity_gain(), radius
 
 
@@ -105,7 +106,7 @@ def test_ground_effect_over_the_floor():
     sim.reset(np.array([0.0, 0.0, height]), LEVEL, rotor_speed=2000.0)
     _, down = sim.rotor_ranges()
     np.testing.assert_allclose(down, 2.0 * radius, rtol=1e-9)
-    sim.step(np.full(4, 0.4), 2)
+    sim.step(np.full(4, 0.4), ACTION_MOTORS)
     expected = np.array([proximity.ground_gain(h, radius, 0.5, 5.0, 3.0) for h in down])
     np.testing.assert_allclose(sim.proximity_gain(), expected, rtol=1e-3)
     assert np.all(sim.proximity_gain() > 1.015)  # 1/(1 - 1/64) = 1.0159
@@ -121,7 +122,7 @@ def test_reversal_through_the_sim():
     steps_total = round((rotor.reversal_dead_time_s + 3 * rotor.motor_time_constant_s) / sim.physics_dt)
     thrust = []
     for _ in range(steps_total):
-        sim.step(-np.ones(4), 2)
+        sim.step(-np.ones(4), ACTION_MOTORS)
         thrust.append(sim.thrust_n())
     thrust = np.array(thrust)
     assert thrust[:steps_dead].min() >= 0.0
@@ -141,7 +142,7 @@ def test_rotors_off_power_is_avionics():
     sim = QuadSim()
     sim.set_plane(0.0)
     sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)
-    sim.step(np.zeros(4), 2)
+    sim.step(np.zeros(4), ACTION_MOTORS)
     assert sim.power_w() == pytest.approx(sim.params.power.avionics_power_w, abs=1e-12)
 
 
@@ -182,7 +183,7 @@ def test_wind_pushes_a_vehicle_at_rest():
     sim.set_plane(0.0)
     sim.set_wind(np.array([5.0, 0.0, 0.0]))  # the paper's 5 m/s fan
     sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)
-    sim.step(np.zeros(4), 2)
+    sim.step(np.zeros(4), ACTION_MOTORS)
     d = sim.params.drag
     expected = 0.5 * d.air_density * d.drag_area_m2 * 25.0 / sim.mass_kg  # m/s^2 along the wind
     assert sim.data.qvel[0] / sim.time_s == pytest.approx(expected, rel=0.02)
@@ -194,5 +195,5 @@ def test_vehicle_overrides_reach_the_model_and_the_physics():
     np.testing.assert_allclose(sim.model.geom_friction[sim.pad_geom_ids, 0], 0.6)
     radius = sim.params.rotor.prop_radius_m
     place_facing_plane(sim, 0.0, 0.5 * radius, rotor_speed=2000.0)
-    sim.step(np.full(4, 0.5), 2)
+    sim.step(np.full(4, 0.5), ACTION_MOTORS)
     np.testing.assert_allclose(sim.proximity_gain(), 0.5 + 0.5 * math.sqrt(1.0 + 1.6 * 4.0 / 8.0), rtol=1e-3)
