@@ -148,7 +148,7 @@ def safe_objects(
 
 def _from_hyperparams(path: Path | str, algo: str, hyperparams: dict[str, Any], key: str) -> Any:
     """``train_freq``, ``action_noise`` or ``policy_kwargs`` as the training CLI builds them."""
-    from perch_gym.train.cli import algorithm_kwargs
+    from perch_gym.train.run_files import algorithm_kwargs
 
     if key == "train_freq":
         value = hyperparams.get("train_freq", 1)  # SB3's default for SAC and TD3

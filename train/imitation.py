@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import platform
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -40,12 +39,18 @@ from typing import Any
 import numpy as np
 
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.results import write_bytes_atomic, write_csv_atomic, write_json_atomic, write_text_atomic
-from perch_gym.train.cli import (
-    CONSTANT_FEATURE_VAR,  # features the pipeline never moves get unit variance
+from perch_gym.results import write_bytes_atomic, write_csv_atomic, write_json_atomic
+from perch_gym.train.run_files import (
+    algorithm_kwargs,
     evaluation_markdown,
     evaluation_summary,
     jsonable,
+    load_hyperparams,
+    model_bytes,
+    read_saved_run,
+    restore_arguments,
+    unit_variance_where_constant,
+    write_card,
 )
 from perch_gym.validation import UsageError, check_number, check_option
 
@@ -55,6 +60,11 @@ DEFAULT_ENV_KWARGS = {"action_type": "rates", "randomize": True}
 # Seeds of the episodes flown while imitating start here (plus 100,000 per --seed),
 # clear of the evaluation seeds that training runs and cards use (seed + 10,000 .. 30,049).
 SEED_BASE = 1_000_000
+STATE_FILE = "state.json"
+# The arguments --resume takes from state.json (the others, --rounds among them, stay the
+# command line's), and those of them that runs made before --perched-weight and --dataset lack.
+RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round")
+RESUMED_IF_SAVED = ("perched_weight", "dataset")
 
 
 @dataclass(frozen=True)
@@ -306,39 +316,50 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
 
 def imitate(args: argparse.Namespace) -> dict[str, Any]:
     """Run (or resume) DAgger; return the card."""
-    import gymnasium as gym
-    import stable_baselines3 as sb3
     import torch
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from perch_gym.baselines.scripted import ScriptedPerchPolicy
-    from perch_gym.normalisation import Normalisation
-    from perch_gym.sb3 import make_vec_env
-    from perch_gym.sb3_zip import load_model
-    from perch_gym.train.cli import algorithm_kwargs, load_hyperparams, model_bytes
-    from perch_gym.train.evaluate import evaluate
-    from perch_gym.train.progress import PROGRESS_COLUMNS
 
     out = Path(args.out)
-    state_file, data_file = out / "state.json", out / "data.npz"
-    resumed = args.resume
-    if resumed and not state_file.is_file():
-        raise UsageError(f"--resume: nothing to resume in {out} (no state.json); leave out --resume to start")
-    if resumed:
-        saved = json.loads(state_file.read_text())
-        rounds_goal = args.rounds
-        kept = ["env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round"]
-        # Runs made before --perched-weight and --dataset lack them.
-        kept += [key for key in ("perched_weight", "dataset") if key in saved["args"]]
-        for key in kept:
-            setattr(args, key, saved["args"][key])
-        args.rounds = max(int(rounds_goal), 0)
+    saved = read_saved_run(out, STATE_FILE, "start") if args.resume else None
+    round_zero = _restore_or_start(args, saved)
+    config = _checked_config(args)
+    out.mkdir(parents=True, exist_ok=True)
+    hyperparams = load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
+    torch.manual_seed(args.seed)
+    run = DaggerRun(args, config, hyperparams)
+    if saved is not None:
+        run.resume(saved)
     else:
-        dataset_episodes = _round_zero_from_dataset(args) if args.dataset else None
-        if not args.dataset:
-            args.env = args.env or DEFAULT_ENV
-            args.env_kwargs = {**DEFAULT_ENV_KWARGS, **json.loads(args.env_kwargs or "{}")}
-        args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_FILE)
+        run.start(round_zero)
+    run.save()
+    while run.flown < config.rounds:
+        run.fly_round()
+    if not run.fitted:
+        run.final_fit()
+    wall = run.elapsed()
+    run.close()
+    return write_card(out, run.card(wall), args, "ppo", _card_markdown)
+
+
+def _restore_or_start(args: argparse.Namespace, saved: dict[str, Any] | None) -> list[dict[str, Any]] | None:
+    """Fill in ``args``: from the saved run on --resume, else from the defaults (and --dataset).
+
+    Returns round 0's episodes where --dataset gives them (a new run), else None.
+    """
+    if saved is not None:
+        kept = RESUMED_KEYS + tuple(key for key in RESUMED_IF_SAVED if key in saved["args"])
+        restore_arguments(args, saved["args"], kept)
+        args.rounds = max(int(args.rounds), 0)  # --rounds on resume sets the goal
+        return None
+    dataset_episodes = _round_zero_from_dataset(args) if args.dataset else None
+    if not args.dataset:
+        args.env = args.env or DEFAULT_ENV
+        args.env_kwargs = {**DEFAULT_ENV_KWARGS, **json.loads(args.env_kwargs or "{}")}
+    args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_FILE)
+    return dataset_episodes
+
+
+def _checked_config(args: argparse.Namespace) -> ImitationConfig:
+    """The schedule of ``args``, and its seed and card episodes checked (UsageError naming the option)."""
     try:
         config = ImitationConfig(
             rounds=args.rounds,
@@ -350,156 +371,195 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
         check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
     except ValueError as error:
         raise UsageError(str(error)) from None
-    out.mkdir(parents=True, exist_ok=True)
-    hyperparams = load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
-    torch.manual_seed(args.seed)
+    return config
 
-    venv = make_vec_env(args.env, n_envs=1, seed=args.seed, **args.env_kwargs)
-    env = gym.make(args.env, **args.env_kwargs)
-    expert = ScriptedPerchPolicy(env)
-    kwargs = algorithm_kwargs("ppo", hyperparams, venv.action_space.shape[0])
-    seeds = SEED_BASE + 100_000 * args.seed
-    rng = np.random.default_rng(seeds)
 
-    if resumed:
-        normalisation = Normalisation.load(out / "model.vecnormalize.npz").wrap(venv)
-        model = load_model(out / "model.zip", "ppo", env=normalisation, hyperparams=hyperparams)
-        with np.load(data_file) as data:  # it may hold a round that state.json does not record yet
-            observations = data["observations"][: saved["samples"]]
-            labels = data["labels"][: saved["samples"]]
-        flown, fitted = saved["rounds_flown"], saved["fitted"]
-        elapsed_before, rows = saved["wall_clock_s"], saved["rows"]
-    else:
-        # Round 0: the pipeline's own episodes (flown now, or a dataset's); they also fix the
-        # observation normalisation.
+class DaggerRun:
+    """One DAgger run in ``args.out``: the labelled states, the network, the rounds flown and the clock.
+
+    :meth:`start` (round 0) or :meth:`resume` sets the state; :meth:`save`
+    writes it, ``state.json`` last; :meth:`fly_round` and :meth:`final_fit`
+    move it on.
+    """
+
+    def __init__(self, args: argparse.Namespace, config: ImitationConfig, hyperparams: dict[str, Any]):
+        import gymnasium as gym
+
+        from perch_gym.baselines.scripted import ScriptedPerchPolicy
+        from perch_gym.sb3 import make_vec_env
+
+        self.args, self.config, self.hyperparams, self.out = args, config, hyperparams, Path(args.out)
+        self.venv = make_vec_env(args.env, n_envs=1, seed=args.seed, **args.env_kwargs)
+        self.env = gym.make(args.env, **args.env_kwargs)
+        self.expert = ScriptedPerchPolicy(self.env)
+        self.seeds = SEED_BASE + 100_000 * args.seed
+        self.rng = np.random.default_rng(self.seeds)
+
+    def start(self, dataset_episodes: list[dict[str, Any]] | None) -> None:
+        """Round 0: the pipeline's own episodes (flown now, or a dataset's), which fix the normalisation."""
+        import stable_baselines3 as sb3
+
         started = time.perf_counter()
         episodes = dataset_episodes or [
-            fly_episode(env, expert, seeds + k) for k in range(config.expert_episodes)
+            fly_episode(self.env, self.expert, self.seeds + k) for k in range(self.config.expert_episodes)
         ]
-        observations = np.concatenate([e["observations"] for e in episodes])
-        labels = np.concatenate([e["labels"] for e in episodes])
-        normalisation = VecNormalize(venv, norm_reward=False, gamma=float(hyperparams.get("gamma", 0.99)))
-        normalisation.obs_rms.mean = observations.mean(axis=0).astype(np.float64)
-        variance = observations.var(axis=0).astype(np.float64)
-        normalisation.obs_rms.var = np.where(variance < CONSTANT_FEATURE_VAR, 1.0, variance)
-        normalisation.obs_rms.count = float(len(observations))
-        normalisation.training = False
-        model = sb3.PPO(
-            hyperparams.get("policy", "MlpPolicy"), normalisation, seed=args.seed, device="cpu", **kwargs
+        self.observations = np.concatenate([e["observations"] for e in episodes])
+        self.labels = np.concatenate([e["labels"] for e in episodes])
+        self.normalisation = _round_zero_normalisation(self.venv, self.observations, self.hyperparams)
+        kwargs = algorithm_kwargs("ppo", self.hyperparams, self.venv.action_space.shape[0])
+        policy = self.hyperparams.get("policy", "MlpPolicy")
+        self.model = sb3.PPO(policy, self.normalisation, seed=self.args.seed, device="cpu", **kwargs)
+        self.flown, self.fitted = 0, False
+        self._start_clock(time.perf_counter() - started)
+        self.rows = [_row(len(self.observations), self._elapsed_before, episodes, flown_by_expert=True)]
+
+    def resume(self, saved: dict[str, Any]) -> None:
+        """The state ``saved`` (state.json) records: its network, statistics and labelled states."""
+        from perch_gym.normalisation import Normalisation
+        from perch_gym.sb3_zip import load_model
+
+        self.normalisation = Normalisation.load(self.out / "model.vecnormalize.npz").wrap(self.venv)
+        self.model = load_model(
+            self.out / "model.zip", "ppo", env=self.normalisation, hyperparams=self.hyperparams
         )
-        flown, fitted = 0, False
-        elapsed_before = time.perf_counter() - started
-        rows = [_row(len(observations), elapsed_before, episodes, flown_by_expert=True)]
-    clock_start = time.perf_counter()
+        with np.load(
+            self.out / "data.npz"
+        ) as data:  # it may hold a round that state.json does not record yet
+            self.observations = data["observations"][: saved["samples"]]
+            self.labels = data["labels"][: saved["samples"]]
+        self.flown, self.fitted = saved["rounds_flown"], saved["fitted"]
+        self.rows = saved["rows"]
+        self._start_clock(saved["wall_clock_s"])
 
-    def elapsed() -> float:
-        return elapsed_before + time.perf_counter() - clock_start
+    def _start_clock(self, elapsed_before: float) -> None:
+        self._elapsed_before, self._clock_start = elapsed_before, time.perf_counter()
 
-    def learner(obs: np.ndarray) -> np.ndarray:
-        action, _ = model.predict(normalisation.normalize_obs(obs[None, :]), deterministic=True)
+    def elapsed(self) -> float:
+        """Wall-clock seconds of the run, round 0 and resumed parts included."""
+        return self._elapsed_before + time.perf_counter() - self._clock_start
+
+    def learner(self, obs: np.ndarray) -> np.ndarray:
+        """The network's deterministic action for one raw observation."""
+        action, _ = self.model.predict(self.normalisation.normalize_obs(obs[None, :]), deterministic=True)
         return action[0]
 
-    def fit(epochs: int, learning_rate: float = config.learning_rate, seed: int = 0) -> float:
+    def fit(self, epochs: int, learning_rate: float | None = None, seed: int = 0) -> float:
+        """Fit the network to every labelled state so far; return the last epoch's mean loss."""
+        config = self.config
         return fit_actor(
-            model,
-            normalisation.normalize_obs,
-            observations,
-            labels,
+            self.model,
+            self.normalisation.normalize_obs,
+            self.observations,
+            self.labels,
             epochs,
             config.batch_size,
-            learning_rate,
-            seed=args.seed + flown + seed,
-            weights=perched_weights(observations, config.perched_weight),
+            config.learning_rate if learning_rate is None else learning_rate,
+            seed=self.args.seed + self.flown + seed,
+            weights=perched_weights(self.observations, config.perched_weight),
         )
 
-    def checkpoint() -> None:
-        buffer = io.BytesIO()
-        np.savez(buffer, observations=observations, labels=labels)
-        write_bytes_atomic(data_file, buffer.getvalue())
-        write_bytes_atomic(out / "model.zip", model_bytes(model))
-        Normalisation.of(normalisation).save(out / "model.vecnormalize.npz")
-        write_csv_atomic(out / "progress.csv", PROGRESS_COLUMNS, rows)
-        write_json_atomic(
-            state_file,
-            {
-                "args": jsonable(vars(args)),
-                "config": asdict(config),
-                "hyperparams": hyperparams,
-                "rounds_flown": flown,
-                "fitted": fitted,
-                "wall_clock_s": elapsed(),
-                "samples": int(len(observations)),
-                "rows": rows,
-            },
-        )
-
-    checkpoint()
-    while flown < config.rounds:
-        known = len(observations)
-        loss = fit(config.first_epochs if flown == 0 else config.epochs)
-        share = config.expert_share if flown < config.mixed_rounds else 0.0
-        first = seeds + 1000 * (flown + 1)
+    def fly_round(self) -> None:
+        """Refit, fly the round's episodes with the network, label their states and save."""
+        config, known = self.config, len(self.observations)
+        loss = self.fit(config.first_epochs if self.flown == 0 else config.epochs)
+        share = config.expert_share if self.flown < config.mixed_rounds else 0.0
+        first = self.seeds + 1000 * (self.flown + 1)
         episodes = [
-            fly_episode(env, expert, first + k, learner, share, rng) for k in range(config.episodes_per_round)
+            fly_episode(self.env, self.expert, first + k, self.learner, share, self.rng)
+            for k in range(config.episodes_per_round)
         ]
-        observations = np.concatenate([observations] + [e["observations"] for e in episodes])
-        labels = np.concatenate([labels] + [e["labels"] for e in episodes])
-        flown += 1
+        self.observations = np.concatenate([self.observations] + [e["observations"] for e in episodes])
+        self.labels = np.concatenate([self.labels] + [e["labels"] for e in episodes])
+        self.flown += 1
         # The network that flew this round, kept to choose among afterwards (rounds swing).
-        write_bytes_atomic(out / "rounds" / f"round_{flown}.zip", model_bytes(model))
-        rows.append(
-            _row(rows[-1][0] + len(observations) - known, elapsed(), episodes, flown_by_expert=share > 0.0)
-        )
+        write_bytes_atomic(self.out / "rounds" / f"round_{self.flown}.zip", model_bytes(self.model))
+        steps = self.rows[-1][0] + len(self.observations) - known
+        self.rows.append(_row(steps, self.elapsed(), episodes, flown_by_expert=share > 0.0))
         print(
-            f"round {flown}: fit loss {loss:.5f} on {known:,} states; flown "
+            f"round {self.flown}: fit loss {loss:.5f} on {known:,} states; flown "
             f"{'mixed with the pipeline' if share else 'by the policy'}: success "
             f"{np.mean([e['success'] for e in episodes]):.0%}, "
             f"crashes {np.mean([e['crashed'] for e in episodes]):.0%} "
-            f"({elapsed():.0f} s)",
+            f"({self.elapsed():.0f} s)",
             flush=True,
         )
-        fitted = False
-        checkpoint()
-    if not fitted:  # all the states, the last round's too, with a falling learning rate
+        self.fitted = False
+        self.save()
+
+    def final_fit(self) -> None:
+        """Fit all the states, the last round's too, the learning rate halved every ``halve_every`` epochs."""
+        config = self.config
         done, step = 0, 0
         while done < config.final_epochs:
             epochs = min(config.halve_every, config.final_epochs - done)
-            loss = fit(epochs, config.learning_rate * 0.5**step, seed=10_000 + step)
+            loss = self.fit(epochs, config.learning_rate * 0.5**step, seed=10_000 + step)
             done, step = done + epochs, step + 1
-        print(f"final fit: loss {loss:.5f} on {len(observations):,} states ({elapsed():.0f} s)", flush=True)
-        fitted = True
-        checkpoint()
-    wall = elapsed()
-    env.close()
-    venv.close()
+        print(
+            f"final fit: loss {loss:.5f} on {len(self.observations):,} states ({self.elapsed():.0f} s)",
+            flush=True,
+        )
+        self.fitted = True
+        self.save()
 
-    from perch_gym.policies import load_policy
+    def save(self) -> None:
+        """The run's files, each atomically and state.json last (what --resume goes on from)."""
+        from perch_gym.normalisation import Normalisation
+        from perch_gym.train.progress import PROGRESS_COLUMNS
 
-    policy = load_policy(out / "model.zip", algorithm="ppo")
-    result = evaluate(policy, args.env, args.final_episodes, seed=args.seed + 20_000, **args.env_kwargs)
-    card = {
-        "env_id": args.env,
-        "env_kwargs": args.env_kwargs,
-        "algorithm": "dagger",
-        "sb3_class": "ppo",
-        "method": _method(config, args.dataset),
-        "imitation": asdict(config),
-        "hyperparameters": hyperparams,
-        "timesteps": int(rows[-1][0]),
-        "labelled_states": int(len(observations)),
-        "wall_clock_s": round(wall, 1),
-        "steps_per_s": round(rows[-1][0] / max(wall, 1e-9), 1),
-        "seed": args.seed,
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor(),
-            "python": sys.version,
-        },
-        "evaluation": result,
-    }
-    write_json_atomic(out / "model.json", card)
-    write_text_atomic(out / "model.md", _card_markdown(card))
-    return card
+        buffer = io.BytesIO()
+        np.savez(buffer, observations=self.observations, labels=self.labels)
+        write_bytes_atomic(self.out / "data.npz", buffer.getvalue())
+        write_bytes_atomic(self.out / "model.zip", model_bytes(self.model))
+        Normalisation.of(self.normalisation).save(self.out / "model.vecnormalize.npz")
+        write_csv_atomic(self.out / "progress.csv", PROGRESS_COLUMNS, self.rows)
+        write_json_atomic(
+            self.out / STATE_FILE,
+            {
+                "args": jsonable(vars(self.args)),
+                "config": asdict(self.config),
+                "hyperparams": self.hyperparams,
+                "rounds_flown": self.flown,
+                "fitted": self.fitted,
+                "wall_clock_s": self.elapsed(),
+                "samples": int(len(self.observations)),
+                "rows": self.rows,
+            },
+        )
+
+    def close(self) -> None:
+        """Close the envs the run flew."""
+        self.env.close()
+        self.venv.close()
+
+    def card(self, wall: float) -> dict[str, Any]:
+        """The card's account of the run, before its evaluation (see ``write_card``)."""
+        args, config, steps = self.args, self.config, self.rows[-1][0]
+        return {
+            "env_id": args.env,
+            "env_kwargs": args.env_kwargs,
+            "algorithm": "dagger",
+            "sb3_class": "ppo",
+            "method": _method(config, args.dataset),
+            "imitation": asdict(config),
+            "hyperparameters": self.hyperparams,
+            "timesteps": int(steps),
+            "labelled_states": int(len(self.observations)),
+            "wall_clock_s": round(wall, 1),
+            "steps_per_s": round(steps / max(wall, 1e-9), 1),
+            "seed": args.seed,
+        }
+
+
+def _round_zero_normalisation(venv: Any, observations: np.ndarray, hyperparams: dict[str, Any]) -> Any:
+    """A fixed VecNormalize with round 0's mean and variance (features the pipeline never moves: 1)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    normalisation = VecNormalize(venv, norm_reward=False, gamma=float(hyperparams.get("gamma", 0.99)))
+    normalisation.obs_rms.mean = observations.mean(axis=0).astype(np.float64)
+    normalisation.obs_rms.var = unit_variance_where_constant(observations.var(axis=0).astype(np.float64))
+    normalisation.obs_rms.count = float(len(observations))
+    normalisation.training = False
+    return normalisation
 
 
 def _method(config: ImitationConfig, dataset: str | None) -> str:

@@ -1,0 +1,202 @@
+"""What ``perch-gym train`` and ``perch-gym imitate`` read and write in a run folder alike.
+
+The hyperparameters a run reads (rl-zoo3's YAML, ``policy_kwargs`` parsed,
+never run), the arguments it saves and ``--resume`` restores, the model's
+bytes, the rule for observation features that never moved, and the card it
+ends with: the saved model evaluated on fresh seeds, written as
+``model.json`` and ``model.md`` with the machine it ran on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import platform
+import sys
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from perch_gym.results import write_json_atomic, write_text_atomic
+from perch_gym.validation import UsageError
+
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+# rl-zoo3's keys that are not arguments of the algorithm itself.
+_RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std")
+# The card's evaluation episodes are seeded from the run's seed plus this, clear
+# of training (seed + i) and of the evaluation env (seed + 10,000).
+CARD_SEED_OFFSET = 20_000
+# Observation features whose variance in the source's training stayed below this
+# were constant there (the incline's sin/cos on a single-incline id).
+CONSTANT_FEATURE_VAR = 1e-6
+_REQUIRED = object()
+
+
+def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
+    """The rl-zoo3-format block for ``env_id`` in ``hyperparams/<algo>.yml`` (or ``path``)."""
+    path = path or HYPERPARAMS_DIR / f"{algo}.yml"
+    blocks = yaml.safe_load(Path(path).read_text())
+    if env_id not in blocks:
+        raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(blocks)}")
+    return dict(blocks[env_id])
+
+
+def algorithm_kwargs(algo: str, hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
+    """Hyperparameters as the SB3 constructor wants them (policy_kwargs parsed, noise built)."""
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    kwargs = {k: v for k, v in hyperparams.items() if k not in _RUN_KEYS}
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"])
+    if hyperparams.get("noise_type") == "normal":
+        std = float(hyperparams.get("noise_std", 0.1))
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
+    return kwargs
+
+
+def parse_policy_kwargs(text: str) -> dict[str, Any]:
+    """rl-zoo3's ``policy_kwargs`` expression, read, not run.
+
+    For example ``dict(net_arch=[256, 256], activation_fn=nn.ReLU)``.
+
+    Only ``dict(...)`` calls with keyword arguments, ``{...}``, lists, tuples,
+    numbers, strings, booleans, None and ``nn.<Module class>`` names are
+    allowed; anything else is refused with the text that held it.
+    """
+    import ast
+
+    import torch
+
+    def value(node: ast.AST) -> Any:
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            return -value(node.operand)
+        if isinstance(node, (ast.List, ast.Tuple)):
+            items = [value(item) for item in node.elts]
+            return items if isinstance(node, ast.List) else tuple(items)
+        if isinstance(node, ast.Dict) and None not in node.keys:
+            return {value(k): value(v) for k, v in zip(node.keys, node.values)}
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+            if not node.args and all(k.arg for k in node.keywords):
+                return {k.arg: value(k.value) for k in node.keywords}
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn":
+            module = getattr(torch.nn, node.attr, None)
+            if isinstance(module, type) and issubclass(module, torch.nn.Module):
+                return module
+        raise ValueError(f"policy_kwargs: cannot read {ast.unparse(node)!r} in {text!r}")
+
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError as error:
+        raise ValueError(f"policy_kwargs: {text!r} is not an expression ({error.msg})") from None
+    parsed = value(tree.body)
+    if not isinstance(parsed, dict):
+        raise ValueError(f"policy_kwargs must be a dict(...), got {text!r}")
+    return parsed
+
+
+def unit_variance_where_constant(variance: np.ndarray) -> np.ndarray:
+    """Observation variances with those of features that never moved (below CONSTANT_FEATURE_VAR) set to 1.
+
+    Such a feature, normalised by its near-zero variance, would reach the
+    network at the clip value the moment it changed.
+    """
+    return np.where(variance < CONSTANT_FEATURE_VAR, 1.0, variance)
+
+
+def jsonable(values: dict[str, Any]) -> dict[str, Any]:
+    """A run's arguments as JSON values (the CLI's own callables left out)."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in values.items() if not callable(v)}
+
+
+def model_bytes(model: Any) -> bytes:
+    """The SB3 zip of ``model``, in memory (written to disk atomically by the caller)."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return buffer.getvalue()
+
+
+def read_saved_run(out: Path, name: str, start_hint: str) -> dict[str, Any]:
+    """The state ``--resume`` goes on from: ``out/name`` (run.json, state.json), read.
+
+    Raises:
+        UsageError: the run in ``out`` saved no such file (``start_hint`` ends the message).
+
+    """
+    path = Path(out) / name
+    if not path.is_file():
+        raise UsageError(
+            f"--resume: nothing to resume in {out} (no {name}); leave out --resume to {start_hint}"
+        )
+    return json.loads(path.read_text())
+
+
+def restore_arguments(
+    args: argparse.Namespace, saved_args: dict[str, Any], keys: Iterable[str], missing: Any = _REQUIRED
+) -> None:
+    """Set each of ``keys`` on ``args`` to the value the run saved.
+
+    A key the saved arguments lack gets ``missing`` where one is given (a run
+    made before the option existed); without it, it is a KeyError.
+    """
+    for key in keys:
+        setattr(args, key, saved_args[key] if missing is _REQUIRED else saved_args.get(key, missing))
+
+
+def machine() -> dict[str, str]:
+    """The card's account of the machine the run ran on."""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "python": sys.version,
+    }
+
+
+def write_card(
+    out: Path,
+    card: dict[str, Any],
+    args: argparse.Namespace,
+    algorithm: str,
+    markdown: Callable[[dict[str, Any]], str],
+) -> dict[str, Any]:
+    """Evaluate ``out/model.zip`` and write the finished card (model.json, model.md); return it.
+
+    ``card`` gets the machine and the evaluation as its last keys: ``args.final_episodes``
+    episodes of ``args.env`` with ``args.env_kwargs``, seeds from ``args.seed + CARD_SEED_OFFSET``.
+    ``algorithm`` is the SB3 class in the zip; ``markdown`` renders the card as model.md.
+    """
+    from perch_gym.policies import load_policy
+    from perch_gym.train.evaluate import evaluate
+
+    policy = load_policy(out / "model.zip", algorithm=algorithm)
+    result = evaluate(
+        policy, args.env, args.final_episodes, seed=args.seed + CARD_SEED_OFFSET, **args.env_kwargs
+    )
+    card = {**card, "machine": machine(), "evaluation": result}
+    write_json_atomic(out / "model.json", card)
+    write_text_atomic(out / "model.md", markdown(card))
+    return card
+
+
+def evaluation_markdown(e: dict[str, Any]) -> str:
+    """The card's sentence on its evaluation (``evaluate``'s result)."""
+    return (
+        f"Evaluation, {e['episodes']} episodes, randomize={e['env_kwargs'].get('randomize')}, "
+        f"seeds from {e['seed']}: success {e['success_rate']:.0%} "
+        f"(95% Wilson {e['success_ci95'][0]:.0%}-{e['success_ci95'][1]:.0%}), crashes {e['crash_rate']:.0%}, "
+        f"mean perched power {e['mean_perched_power_w']} W "
+        f"against free-air hover {e['hover_power_w']:.0f} W.\n"
+    )
+
+
+def evaluation_summary(e: dict[str, Any]) -> str:
+    """One line of the evaluation for the terminal."""
+    return (
+        f"success {e['success_rate']:.0%} over {e['episodes']} episodes, crashes {e['crash_rate']:.0%}, "
+        f"mean perched power {e['mean_perched_power_w']} W (hover {e['hover_power_w']:.0f} W)"
+    )
