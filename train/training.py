@@ -1,0 +1,474 @@
+"""One ``perch-gym train`` run: its inputs checked, its envs and model built, learning, its card.
+
+The run folder's layout and the command line are in :mod:`perch_gym.train.cli`;
+what this shares with ``perch-gym imitate`` (hyperparameters, saved
+arguments, the card) is in :mod:`perch_gym.train.run_files`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import yaml
+
+from perch_gym.results import write_json_atomic
+from perch_gym.train.run_files import (
+    HYPERPARAMS_DIR,
+    algorithm_kwargs,
+    evaluation_markdown,
+    jsonable,
+    load_hyperparams,
+    model_bytes,
+    read_saved_run,
+    restore_arguments,
+    unit_variance_where_constant,
+    write_card,
+)
+from perch_gym.validation import UsageError, check_option
+
+# Seeds of a curriculum's promotion evaluations, clear of training (seed + i), the
+# evaluation env (seed + 10,000) and the card's episodes (seed + 20,000).
+CURRICULUM_EVAL_SEED = 3_000_000
+# The arguments run.json keeps and --resume restores.
+RUN_KEYS = (
+    "algo",
+    "env",
+    "env_kwargs",
+    "seed",
+    "n_envs",
+    "timesteps",
+    "hyperparams_file",
+    "curriculum",
+    "init_from",
+    "freeze_normalisation",
+    "critic_warmup",
+    "demonstrations",
+    "demo_batches",
+    "demo_perched_weight",
+    "checkpoint_every",
+    "eval_every",
+    "eval_episodes",
+    "final_episodes",
+)
+
+
+class RunInputs(NamedTuple):
+    """Everything a run reads before it starts (see :func:`read_inputs`)."""
+
+    hyperparams: dict[str, Any]
+    elapsed_before: float  # wall-clock seconds of the run so far (a resumed run's)
+    checkpoint: Path | None  # the checkpoint to resume from; None: start at step 0
+    state: dict[str, Any]  # that checkpoint's histories (state.json)
+    demonstration_loss: Any  # a DemonstrationLoss, or None
+    curriculum: Any  # a Curriculum, or None
+    init: dict[str, Any] | None  # the warm start (init_source), or None
+
+
+def default_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The env arguments the CLI trains with unless ``--env-kwargs`` says otherwise (env.yml)."""
+    return dict(yaml.safe_load((HYPERPARAMS_DIR / "env.yml").read_text()).get(env_id, {}))
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Refuse a value out of range before anything starts (UsageError naming the option)."""
+    if args.timesteps is not None:
+        check_option("--timesteps", args.timesteps, 1, 1e12)
+    if args.n_envs is not None:
+        check_option("--n-envs", args.n_envs, 1, 1024, integer=True)
+    check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
+    for name in ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes", "demo_batches"):
+        check_option(f"--{name.replace('_', '-')}", getattr(args, name), 1, 1e12, integer=True)
+    check_option("--critic-warmup", args.critic_warmup, 0, 1e12, integer=True)
+    check_option("--demo-perched-weight", args.demo_perched_weight, 1e-3, 1.0)
+    if args.env_kwargs is not None and not isinstance(args.env_kwargs, dict):
+        try:
+            json.loads(args.env_kwargs)
+        except ValueError as error:
+            raise UsageError(
+                f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} ({error})"
+            ) from None
+
+
+def restore_settings(args: argparse.Namespace) -> tuple[dict[str, Any], float, Path | None]:
+    """Fill ``args`` from --resume's run.json, or from the defaults and the YAML.
+
+    Returns the hyperparameters, the wall-clock so far and the checkpoint to
+    resume from (None: start at step 0).
+
+    Raises:
+        UsageError: --resume with no run in ``--out``, or only old-format checkpoints there.
+
+    """
+    if not args.resume:
+        return _fresh_settings(args), 0.0, None
+    from perch_gym.train.checkpoints import latest_checkpoint, legacy_checkpoints
+
+    out = Path(args.out)
+    saved = read_saved_run(out, "run.json", "start a run")
+    extend_to = args.timesteps  # --timesteps on resume moves the goal (at or below done: finish now)
+    restore_arguments(args, saved["args"], RUN_KEYS, missing=None)
+    if extend_to is not None:
+        args.timesteps = int(extend_to)
+    checkpoint = latest_checkpoint(out)
+    if checkpoint is None and legacy_checkpoints(out):
+        raise UsageError(
+            f"--resume: {out / 'checkpoints'} holds only checkpoints of an older perch_gym "
+            "(model_<n>_steps.zip with a pickled .pkl), which this one does not read"
+        )
+    if checkpoint is None:
+        print(
+            f"no complete checkpoint in {out}: the run starts again at step 0, with its settings",
+            file=sys.stderr,
+        )
+    return saved["hyperparams"], float(saved["wall_clock_s"]), checkpoint
+
+
+def _fresh_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """A new run's env kwargs, hyperparameter file, n_envs and timesteps; return the hyperparameters."""
+    if isinstance(args.env_kwargs, str) or args.env_kwargs is None:
+        args.env_kwargs = {**default_env_kwargs(args.env), **json.loads(args.env_kwargs or "{}")}
+    args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml")
+    hyperparams = load_hyperparams(args.algo, args.env, Path(args.hyperparams_file))
+    args.n_envs = int(args.n_envs or hyperparams.get("n_envs", 8))
+    args.timesteps = int(args.timesteps or hyperparams.get("n_timesteps", 1e6))
+    return hyperparams
+
+
+def read_inputs(args: argparse.Namespace) -> RunInputs:
+    """Everything the run reads before it starts, checked (UsageError naming what is wrong)."""
+    args.allow_pickle = bool(getattr(args, "allow_pickle", False))
+    check_arguments(args)
+    try:
+        hyperparams, elapsed_before, checkpoint = restore_settings(args)
+        state = json.loads((checkpoint / "state.json").read_text()) if checkpoint else {}
+        demonstration_loss = _demonstration_loss(args)
+        curriculum = _curriculum(args.curriculum, args.env)
+        init = _warm_start(args)
+    except UsageError:
+        raise
+    except (FileNotFoundError, ValueError) as error:  # a file named on the command line that does not do
+        raise UsageError(str(error)) from None
+    return RunInputs(hyperparams, elapsed_before, checkpoint, state, demonstration_loss, curriculum, init)
+
+
+def _demonstration_loss(args: argparse.Namespace) -> Any:
+    """The behaviour-cloning term of ``--demonstrations`` (None without it)."""
+    if not args.demonstrations:
+        return None
+    from perch_gym.train.demonstrations import DemonstrationLoss, load_demonstrations
+
+    if args.algo != "ppo":
+        raise UsageError(f"--demonstrations works with --algo ppo, got --algo {args.algo}")
+    return DemonstrationLoss(
+        load_demonstrations(args.demonstrations, args.demo_perched_weight),
+        batches=args.demo_batches,
+        seed=args.seed,
+    )
+
+
+def _curriculum(schedule: str | None, env_id: str):
+    """The Curriculum of ``--curriculum`` (None without it)."""
+    if schedule is None:
+        return None
+    from perch_gym.train.curriculum import load_curriculum
+
+    return load_curriculum(env_id, None if schedule == "default" else Path(schedule))
+
+
+def _warm_start(args: argparse.Namespace) -> dict[str, Any] | None:
+    """``--init-from``'s policy (None without it), refused if it holds another algorithm."""
+    if not args.init_from:
+        return None
+    from perch_gym.sb3_zip import algorithm_in_zip
+
+    init = init_source(args.init_from)
+    if algorithm_in_zip(init["zip"]) != args.algo:
+        raise UsageError(
+            f"--init-from {init['zip']} holds a {algorithm_in_zip(init['zip']).upper()} model, "
+            f"not {args.algo.upper()} (--algo)"
+        )
+    return init
+
+
+def init_source(name_or_path: str) -> dict[str, Any]:
+    """The zip and card summary of a policy to start from (``--init-from``)."""
+    from perch_gym.policies import policy_files
+
+    path = policy_files(name_or_path)
+    card_path = path.with_suffix(".json")
+    card = json.loads(card_path.read_text()) if card_path.is_file() else {}
+    summary = {
+        "policy": str(name_or_path),
+        "env_id": card.get("env_id"),
+        "timesteps": card.get("timesteps"),
+        "wall_clock_s": card.get("wall_clock_s"),
+    }
+    return {"zip": path, "card": summary}
+
+
+def train(args: argparse.Namespace) -> dict[str, Any]:
+    """Run (or resume) one training run; return its card."""
+    from perch_gym.normalisation import Normalisation
+    from perch_gym.results import write_bytes_atomic
+
+    out = Path(args.out)
+    hyperparams, elapsed_before, checkpoint, state, demonstration_loss, curriculum, init = read_inputs(args)
+    venv, eval_venv = _normalised_envs(args, hyperparams, *_make_envs(args), checkpoint, init)
+    model = build_model(args, hyperparams, venv, checkpoint, init)
+    run = TrainingCallbacks(args, hyperparams, out, elapsed_before, state, curriculum, eval_venv)
+    callbacks = run.callbacks(model, venv, demonstration_loss)
+    remaining = max(0, args.timesteps - model.num_timesteps)
+    model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=checkpoint is None)
+    write_bytes_atomic(out / "model.zip", model_bytes(model))
+    if hyperparams.get("normalize", False):
+        Normalisation.of(venv).save(out / "model.vecnormalize.npz")
+    wall = run.clock.elapsed()
+    run.save_state(model)
+    venv.close()
+    eval_venv.close()
+    return _finish(args, hyperparams, model, wall, curriculum, run.staging, init, demonstration_loss)
+
+
+def _make_envs(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The training env and the evaluation env (seeds apart from the training ones)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from perch_gym.sb3 import make_vec_env
+
+    venv = VecMonitor(make_vec_env(args.env, n_envs=args.n_envs, seed=args.seed, **args.env_kwargs))
+    eval_venv = VecMonitor(
+        make_vec_env(args.env, n_envs=min(args.n_envs, 8), seed=args.seed + 10_000, **args.env_kwargs)
+    )
+    return venv, eval_venv
+
+
+def _normalised_envs(args, hyperparams, venv, eval_venv, checkpoint, init):
+    """The training and evaluation envs, wrapped in VecNormalize when the hyperparameters normalise."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from perch_gym.normalisation import Normalisation
+
+    if not hyperparams.get("normalize", False):
+        return venv, eval_venv
+    if checkpoint is not None:
+        venv = Normalisation.load(checkpoint / "model.vecnormalize.npz").wrap(venv)
+    else:
+        warm = _init_normalisation(init, venv, args.allow_pickle) if init else None
+        if warm is None:
+            warm = VecNormalize(venv, gamma=float(hyperparams.get("gamma", 0.99)))
+        venv = warm
+    if args.freeze_normalisation:
+        venv.training = False  # the observation statistics stay the source's
+    return venv, VecNormalize(eval_venv, training=False, norm_reward=False)
+
+
+def _init_normalisation(init: dict[str, Any], venv: Any, allow_pickle: bool) -> Any:
+    """The training env normalised with a warm start's statistics (constant features made adaptable)."""
+    from perch_gym.policies import normalisation_of
+
+    stats = normalisation_of(init["zip"], allow_pickle)
+    if stats is None:
+        return None
+    venv = stats.wrap(venv)
+    _adaptable(venv)
+    return venv
+
+
+def _adaptable(venv: Any) -> None:
+    """Keep a warm start's observation statistics, except where the source never saw a feature move.
+
+    Such a feature (the incline on the ceiling) was normalised by a near-zero
+    variance: any change would reach the network at the clip value (10). It
+    keeps its mean, so the source's own task looks as before, and gets unit
+    variance, so a new incline enters as its raw change (sin 15 deg = 0.26).
+    """
+    venv.training = True
+    rms = venv.obs_rms
+    rms.var = unit_variance_where_constant(rms.var)
+
+
+def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str, Any] | None) -> Any:
+    """The model: the checkpoint's, or a new one (with the warm start's weights)."""
+    import stable_baselines3 as sb3
+
+    from perch_gym.sb3_zip import load_model
+
+    if checkpoint is not None:
+        return load_model(checkpoint / "model.zip", args.algo, env=venv, hyperparams=hyperparams)
+    kwargs = algorithm_kwargs(args.algo, hyperparams, venv.action_space.shape[0])
+    algo_cls = getattr(sb3, args.algo.upper())
+    model = algo_cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", **kwargs)
+    if init:
+        model.set_parameters(str(init["zip"]), exact_match=True, device="cpu")  # reads weights only
+        _restart_action_noise(model, kwargs.get("policy_kwargs", {}))
+    return model
+
+
+def _restart_action_noise(model: Any, policy_kwargs: dict[str, Any]) -> None:
+    """Set a warm-started Gaussian policy's log std to this run's ``log_std_init``.
+
+    The source zip carries its own log std; an imitated policy never used it.
+    The noise of the first rollouts must be this run's choice: the wall and
+    ground DAgger networks crash within 0.7 s in every episode at std 0.135
+    (log std -2) and perch as often as without noise at std 0.03.
+    """
+    import torch
+
+    log_std = getattr(model.policy, "log_std", None)
+    if isinstance(log_std, torch.nn.Parameter) and "log_std_init" in policy_kwargs:
+        with torch.no_grad():
+            log_std.fill_(float(policy_kwargs["log_std_init"]))
+
+
+class TrainingCallbacks:
+    """The run's callbacks and the state they keep: checkpoints, evaluations, progress, curriculum."""
+
+    def __init__(
+        self, args, hyperparams, out: Path, elapsed_before: float, state: dict, curriculum, eval_venv
+    ):
+        from perch_gym.train.curriculum import CurriculumCallback
+        from perch_gym.train.progress import StepEvalCallback, WallClockLog
+
+        self.args, self.out, self.normalize = args, out, bool(hyperparams.get("normalize", False))
+        self.run_state = {"args": jsonable(vars(args)), "hyperparams": hyperparams}
+        self.clock = WallClockLog(out / "progress.csv", elapsed_before, state.get("progress_rows"))
+        self.staging = None
+        if curriculum:
+            self.staging = CurriculumCallback(
+                curriculum, out / "curriculum.csv", self.clock.elapsed,
+                stage=int(state.get("curriculum_stage", 0)), rows=state.get("curriculum_rows"),
+                env_id=args.env, env_kwargs=args.env_kwargs,
+                eval_seed=CURRICULUM_EVAL_SEED + 100_000 * args.seed,
+            )  # fmt: skip
+        self.evaluation = StepEvalCallback(
+            eval_venv,
+            every=args.eval_every,
+            history=state.get("evaluations"),
+            n_eval_episodes=args.eval_episodes,
+            log_path=str(out / "eval"),
+            best_model_save_path=str(out / "best"),
+            deterministic=True,
+            callback_after_eval=self.clock,
+            verbose=0,
+        )
+
+    def _curriculum_state(self) -> dict[str, Any]:
+        if not self.staging:
+            return {}
+        return {"curriculum_stage": self.staging.stage, "curriculum_success_rate": self.staging.success_rate}
+
+    def save_state(self, model: Any) -> None:
+        """run.json: the arguments, the hyperparameters, the wall-clock and the steps so far."""
+        write_json_atomic(
+            self.out / "run.json",
+            {**self.run_state, **self._curriculum_state(), "wall_clock_s": self.clock.elapsed(),
+             "steps": model.num_timesteps},
+        )  # fmt: skip
+
+    def checkpoint_files(self, model: Any, venv: Any) -> dict[str, bytes]:
+        """One checkpoint's files: the model, its statistics and the histories up to now."""
+        from perch_gym.normalisation import Normalisation
+
+        state = {
+            "steps": int(model.num_timesteps),
+            "wall_clock_s": self.clock.elapsed(),
+            "progress_rows": self.clock.rows,
+            "curriculum_rows": self.staging.rows if self.staging else [],
+            "evaluations": self.evaluation.history(),
+            **self._curriculum_state(),
+        }
+        files = {"model.zip": model_bytes(model), "state.json": json.dumps(state, indent=1).encode()}
+        if self.normalize:
+            files["model.vecnormalize.npz"] = Normalisation.of(venv).to_bytes()
+        return files
+
+    def callbacks(self, model: Any, venv: Any, demonstration_loss: Any) -> Any:
+        """SB3's CallbackList of the run."""
+        from stable_baselines3.common.callbacks import CallbackList
+
+        from perch_gym.train.checkpoints import CheckpointBetweenRollouts
+        from perch_gym.train.progress import CriticWarmup, ProgressCallback
+
+        args = self.args
+        self.save_state(model)
+        every_call = max(1, args.checkpoint_every // max(1, args.n_envs))
+        return CallbackList(
+            [
+                CheckpointBetweenRollouts(
+                    self.out, args.checkpoint_every, lambda: self.checkpoint_files(model, venv)
+                ),
+                self.evaluation,
+                ProgressCallback(args.timesteps, on_step=lambda: self.save_state(model), every=every_call),
+            ]
+            + ([self.staging] if self.staging else [])
+            + ([CriticWarmup(args.critic_warmup)] if args.critic_warmup else [])
+            + ([demonstration_loss] if demonstration_loss else [])
+        )
+
+
+def _finish(args, hyperparams, model, wall, curriculum, staging, init, demonstration_loss) -> dict[str, Any]:
+    """Evaluate the saved model and write its card (model.json, model.md)."""
+    card = {
+        "env_id": args.env,
+        "env_kwargs": args.env_kwargs,
+        "algorithm": args.algo,
+        "hyperparameters": hyperparams,
+        "timesteps": int(model.num_timesteps),
+        "wall_clock_s": round(wall, 1),
+        "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1),
+        "seed": args.seed,
+        "curriculum": _curriculum_card(args, curriculum, staging),
+        "init_from": init["card"] if init else None,
+        "demonstrations": _demonstrations_card(args, demonstration_loss),
+    }
+    return write_card(Path(args.out), card, args, args.algo, _card_markdown)
+
+
+def _curriculum_card(args: argparse.Namespace, curriculum: Any, staging: Any) -> dict[str, Any] | None:
+    """The card's account of the curriculum (None without one)."""
+    if not curriculum:
+        return None
+    return {
+        "schedule": args.curriculum,
+        "stages": list(curriculum.stages),
+        "promote_at": curriculum.promote_at,
+        "window": curriculum.window,
+        "reached_stage": staging.stage,
+    }
+
+
+def _demonstrations_card(args: argparse.Namespace, demonstration_loss: Any) -> dict[str, Any] | None:
+    """The card's account of the behaviour-cloning term (None without one)."""
+    if not demonstration_loss:
+        return None
+    return {
+        "source": str(args.demonstrations),
+        "states": int(len(demonstration_loss.data["observations"])),
+        "batches_per_update": args.demo_batches,
+        "perched_weight": args.demo_perched_weight,
+    }
+
+
+def _card_markdown(card: dict[str, Any]) -> str:
+    start = ""
+    if card.get("init_from"):
+        start += f"Started from `{card['init_from']['policy']}`"
+        demos = card.get("demonstrations")
+        if demos:
+            start += (
+                f", with a behaviour-cloning term on the {demos['states']:,} labelled states of "
+                f"`{demos['source']}` ({demos['batches_per_update']} batches of 512 after each PPO "
+                f"update, perched states weighted {demos['perched_weight']:g})"
+            )
+        start += ".\n\n"
+    return (
+        f"# {card['algorithm'].upper()} on {card['env_id']}\n\n"
+        f"{card['timesteps']:,} env steps in {card['wall_clock_s'] / 60:.1f} min "
+        f"({card['steps_per_s']:,.0f} steps/s), seed {card['seed']}.\n\n"
+        + start
+        + evaluation_markdown(card["evaluation"])
+    )
