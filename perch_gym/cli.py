@@ -4,7 +4,8 @@ Subcommands: ``benchmark`` (the main job: every policy at every incline, with
 statistics, figures and videos), ``reproduce`` (the paper's experiments with
 the scripted pipeline), ``demo`` (hover and approach under a position
 controller), ``calibrate`` (fit the vehicle's estimated constants to perching
-measurements), ``perf`` (throughput, planning and MPC solve times), ``plan``
+measurements), ``design`` (the guard-gap design study: power saved and the
+clearance left, per gap and incline), ``perf`` (throughput, planning and MPC solve times), ``plan``
 (MINCO perching trajectories for the paper's example planes), ``scenes``
 (pictures of the ceiling, wall and ground scenes), ``train`` (SB3 training
 with checkpoints and resume), ``imitate`` (DAgger from the scripted pipeline
@@ -13,7 +14,7 @@ dataset), ``curves`` (learning curves of a training run),
 ``convert-normalisation`` (SB3's pickled observation statistics of the user's
 own policies into the ``.npz`` that perch_gym reads).
 This module only parses the arguments and calls each command's module
-(``tools.demo``, ``tools.calibration``, ``tools.perf``, ``tools.scene_pictures``,
+(``tools.demo``, ``tools.calibration``, ``tools.design``, ``tools.perf``, ``tools.scene_pictures``,
 ``baselines.benchmark.planning_report``, ``baselines.benchmark.runner``,
 ``baselines.benchmark.reproduce``, ``baselines.benchmark.dataset``, ``train``),
 which writes its files under ``--out``.
@@ -129,6 +130,26 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_design(args: argparse.Namespace) -> int:
+    """The guard-gap design study: throttle search and touch test per gap and incline."""
+    from perch_gym.tools import design
+
+    args.gaps_mm = args.gaps_mm or list(design.DEFAULT_GAPS_MM)
+    args.inclines = args.inclines or list(design.DEFAULT_INCLINES)
+    args.touch_speed = design.DEFAULT_TOUCH_SPEED if args.touch_speed is None else args.touch_speed
+    for gap in args.gaps_mm:
+        check_option("--gaps-mm", gap, *design.GAP_RANGE_MM)
+    for incline in args.inclines:
+        check_option("--inclines", incline, 0.0, 180.0)
+    check_option("--touch-speed", args.touch_speed, *design.TOUCH_SPEED_RANGE)
+    with _progress(len(args.gaps_mm) * len(args.inclines), "design") as bar:
+        points = design.study(args.gaps_mm, args.inclines, args.touch_speed, progress=bar)
+    print(design.table(points))
+    for path in design.write_outputs(points, Path(args.out), args.touch_speed):
+        print(f"wrote {path}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     """Train (or resume) one SB3 run."""
     from perch_gym.train.cli import main as train_main
@@ -200,7 +221,14 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``perch-gym``."""
     parser = argparse.ArgumentParser(prog="perch-gym", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_evaluation_commands(sub)
+    _add_tool_commands(sub)
+    _add_training_commands(sub)
+    return parser
 
+
+def _add_evaluation_commands(sub) -> None:
+    """benchmark, reproduce, dataset: flying the policies and recording what happened."""
     benchmark = sub.add_parser(
         "benchmark", help="scripted and SB3 policies at every incline, nominal and under the gust"
     )
@@ -216,6 +244,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_reproduce_arguments(reproduce)
     reproduce.set_defaults(func=cmd_reproduce)
 
+    dataset = sub.add_parser("dataset", help="the scripted pipeline's perches as a Minari dataset")
+    from perch_gym.baselines.benchmark.dataset import add_arguments as add_dataset_arguments
+
+    add_dataset_arguments(dataset)
+    dataset.set_defaults(func=cmd_dataset)
+
+
+def _add_tool_commands(sub) -> None:
+    """demo, perf, plan, calibrate, design, scenes: the simulator's tools."""
     demo = sub.add_parser("demo", help="fly the hover/approach demo, optionally to a video")
     demo.add_argument(
         "--incline", type=float, default=0.0, help="board incline, deg (0 ceiling .. 180 ground)"
@@ -260,6 +297,33 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--out", default="out/calibrate", help="folder for calibration.json/.md/.png")
     calibrate.set_defaults(func=cmd_calibrate)
 
+    design = sub.add_parser(
+        "design", help="the guard-gap design study: power saved and clearance left, per gap and incline"
+    )
+    design.add_argument(
+        "--gaps-mm", type=float, nargs="+", default=None,
+        help="guard gaps h_g, mm, in [5, 50] (default: 6 to 25 mm, the calibrated 10.9 among them)",
+    )
+    design.add_argument(
+        "--inclines", type=float, nargs="+", default=None,
+        help="inclines, deg, in [0, 180] (default: 0 45 90 135 180)",
+    )
+    design.add_argument(
+        "--touch-speed", type=float, default=None,
+        help="normal speed of the touch test, m/s, in [0.1, 3] (default: 1.5, the env's crash limit)",
+    )
+    design.add_argument("--out", default="out/design", help="folder for design.json/.md/.png")
+    design.set_defaults(func=cmd_design)
+
+    scenes = sub.add_parser("scenes", help="render the ceiling, wall and ground scenes to PNG")
+    scenes.add_argument("--out", default="docs")
+    scenes.add_argument("--width", type=int, default=640)
+    scenes.add_argument("--height", type=int, default=480)
+    scenes.set_defaults(func=cmd_scenes)
+
+
+def _add_training_commands(sub) -> None:
+    """train, imitate, curves, convert-normalisation."""
     train = sub.add_parser("train", help="train an SB3 policy on a perch_gym id (checkpoints, --resume)")
     _add_train_arguments(train)
     train.set_defaults(func=cmd_train)
@@ -269,12 +333,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     build_imitation_parser(imitate)
     imitate.set_defaults(func=cmd_imitate)
-
-    dataset = sub.add_parser("dataset", help="the scripted pipeline's perches as a Minari dataset")
-    from perch_gym.baselines.benchmark.dataset import add_arguments as add_dataset_arguments
-
-    add_dataset_arguments(dataset)
-    dataset.set_defaults(func=cmd_dataset)
 
     curves = sub.add_parser("curves", help="plot success rate and return against steps and wall-clock")
     curves.add_argument("runs", nargs="+", help="training run folders (their progress.csv)")
@@ -289,13 +347,6 @@ def build_parser() -> argparse.ArgumentParser:
         "files", nargs="+", help="<stem>.vecnormalize.pkl files; only your own: this runs them"
     )
     convert.set_defaults(func=cmd_convert_normalisation)
-
-    scenes = sub.add_parser("scenes", help="render the ceiling, wall and ground scenes to PNG")
-    scenes.add_argument("--out", default="docs")
-    scenes.add_argument("--width", type=int, default=640)
-    scenes.add_argument("--height", type=int, default=480)
-    scenes.set_defaults(func=cmd_scenes)
-    return parser
 
 
 EXIT_USAGE = 2  # as argparse exits on a bad argument

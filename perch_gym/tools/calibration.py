@@ -174,7 +174,8 @@ def make_sim(params: VehicleParams) -> QuadSim:
     return QuadSim(params)
 
 
-def _speed(sim: QuadSim, command: float) -> float:
+def rotor_speed_for(sim: QuadSim, command: float) -> float:
+    """The rotors' steady speed (rad/s) at motor ``command``."""
     r = sim.params.rotor
     return rotor_model.target_speed(command, r.max_speed_rad_s, r.deadband, r.thrust_curve)
 
@@ -205,7 +206,7 @@ def hover_throttle(sim: QuadSim) -> tuple[float, float]:
     start = np.array([0.0, 0.0, 20.0])
 
     def climb(command: float) -> tuple[float, float]:
-        sim.reset(start, np.array([1.0, 0.0, 0.0, 0.0]), rotor_speed=_speed(sim, command))
+        sim.reset(start, np.array([1.0, 0.0, 0.0, 0.0]), rotor_speed=rotor_speed_for(sim, command))
         _, _, power = run_command(sim, command, 0.2)
         return float(sim.data.qvel[2]), power
 
@@ -221,7 +222,7 @@ def press_on(sim: QuadSim, incline: float, command: float) -> None:
     """Pads on the board (0.2 mm short of touching), rotors at ``command``'s speed, then press."""
     sim.set_plane(incline)
     position = sim.plane_centre - sim.plane_rot[:, 2] * (sim.pad_height_m - 2e-4)
-    sim.reset(position, plane_quaternion(sim.plane_rot), rotor_speed=_speed(sim, command))
+    sim.reset(position, plane_quaternion(sim.plane_rot), rotor_speed=rotor_speed_for(sim, command))
     run_command(sim, command, PRESS_S)
 
 
