@@ -87,8 +87,9 @@ def _add_start_arguments(parser: argparse.ArgumentParser) -> None:
         nargs="?",
         const="default",
         default=None,
-        help="stage the start (incline, distance): the id's schedule in hyperparams/curriculum.yml, "
-        "or a YAML file of the same format",
+        help="stage the start (incline, distance, attitude): a YAML schedule, 'default' for the id's "
+        "in hyperparams/curriculum.yml, or 'none'; without the option, the algorithm's default for "
+        "the id in hyperparams/curricula.yml (PPO on the wall and the ground: the reverse curriculum)",
     )
     parser.add_argument(
         "--freeze-normalisation",

@@ -73,6 +73,13 @@ def default_env_kwargs(env_id: str) -> dict[str, Any]:
     return dict(yaml.safe_load((HYPERPARAMS_DIR / "env.yml").read_text()).get(env_id, {}))
 
 
+def default_curriculum(algo: str, env_id: str) -> str | None:
+    """The schedule a run of ``algo`` on ``env_id`` is staged with unless --curriculum says otherwise."""
+    defaults = yaml.safe_load((HYPERPARAMS_DIR / "curricula.yml").read_text()) or {}
+    name = (defaults.get(algo) or {}).get(env_id)
+    return None if name is None else str(HYPERPARAMS_DIR / name)
+
+
 def check_arguments(args: argparse.Namespace) -> None:
     """Refuse a value out of range before anything starts (UsageError naming the option)."""
     if args.timesteps is not None:
@@ -132,6 +139,10 @@ def _fresh_settings(args: argparse.Namespace) -> dict[str, Any]:
     if isinstance(args.env_kwargs, str) or args.env_kwargs is None:
         args.env_kwargs = {**default_env_kwargs(args.env), **json.loads(args.env_kwargs or "{}")}
     args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml")
+    if args.curriculum is None:
+        args.curriculum = default_curriculum(args.algo, args.env)
+    elif args.curriculum == "none":
+        args.curriculum = None
     hyperparams = load_hyperparams(args.algo, args.env, Path(args.hyperparams_file))
     args.n_envs = int(args.n_envs or hyperparams.get("n_envs", 8))
     args.timesteps = int(args.timesteps or hyperparams.get("n_timesteps", 1e6))
