@@ -65,6 +65,9 @@ nav:
   - Calibration:
       - calibration/index.md
       - Fit report: calibration/calibration.md
+  - Guard-gap design study:
+      - design/index.md
+      - Table: design/design.md
   - The scripted pipeline: scripted.md
   - Reproducing the paper: reproduce/index.md
   - Training:
