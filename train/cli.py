@@ -16,8 +16,6 @@ checkpoint; the wall-clock counts all the time spent, the lost part too.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 # The run itself is in training.py, what it shares with perch-gym imitate in
 # run_files.py; the names below were importable from here and still are.
@@ -31,6 +29,7 @@ from perch_gym.train.run_files import (
     load_hyperparams,
     model_bytes,
     parse_policy_kwargs,
+    run_command,
 )
 from perch_gym.train.training import (
     CURRICULUM_EVAL_SEED,
@@ -44,7 +43,6 @@ from perch_gym.train.training import (
     restore_settings,
     train,
 )
-from perch_gym.validation import UsageError
 
 ALGORITHMS = ("ppo", "sac", "td3")
 
@@ -135,18 +133,7 @@ def _add_start_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(argv: list[str] | None = None, args: argparse.Namespace | None = None) -> int:
     """Entry point of ``perch-gym train`` and ``python -m perch_gym.train``."""
-    args = args or build_parser().parse_args(argv)
-    try:
-        card = train(args)
-    except UsageError as error:  # as argparse does: the message and status 2, no traceback
-        print(f"perch-gym train: error: {error}", file=sys.stderr)
-        return 2
-    print(
-        f"{card['algorithm']} on {card['env_id']}: {card['timesteps']:,} steps in "
-        f"{card['wall_clock_s']:.0f} s; {evaluation_summary(card['evaluation'])}"
-    )
-    print(f"wrote {Path(args.out) / 'model.zip'} and its card model.json")
-    return 0
+    return run_command("train", train, args or build_parser().parse_args(argv))
 
 
 __all__ = [

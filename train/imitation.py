@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -44,12 +43,12 @@ from perch_gym.train.action_loss import actor_parameters, perched_weights, weigh
 from perch_gym.train.run_files import (
     algorithm_kwargs,
     evaluation_markdown,
-    evaluation_summary,
     jsonable,
     load_hyperparams,
     model_bytes,
     read_saved_run,
     restore_arguments,
+    run_command,
     unit_variance_where_constant,
     write_card,
 )
@@ -585,15 +584,4 @@ def _card_markdown(card: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None, args: argparse.Namespace | None = None) -> int:
     """Entry point of ``perch-gym imitate``."""
-    args = args or build_parser().parse_args(argv)
-    try:
-        card = imitate(args)
-    except UsageError as error:  # as argparse does: the message and status 2, no traceback
-        print(f"perch-gym imitate: error: {error}", file=sys.stderr)
-        return 2
-    print(
-        f"imitation on {card['env_id']}: {card['timesteps']:,} steps in {card['wall_clock_s']:.0f} s; "
-        f"{evaluation_summary(card['evaluation'])}"
-    )
-    print(f"wrote {Path(args.out) / 'model.zip'} and its card model.json")
-    return 0
+    return run_command("imitate", imitate, args or build_parser().parse_args(argv))

@@ -200,3 +200,18 @@ def evaluation_summary(e: dict[str, Any]) -> str:
         f"success {e['success_rate']:.0%} over {e['episodes']} episodes, crashes {e['crash_rate']:.0%}, "
         f"mean perched power {e['mean_perched_power_w']} W (hover {e['hover_power_w']:.0f} W)"
     )
+
+
+def run_command(name: str, run: Callable[[argparse.Namespace], dict], args: argparse.Namespace) -> int:
+    """Run ``perch-gym <name>``: the card's summary, or a usage error with status 2 (as argparse does)."""
+    try:
+        card = run(args)
+    except UsageError as error:  # the message and status 2, no traceback
+        print(f"perch-gym {name}: error: {error}", file=sys.stderr)
+        return 2
+    print(
+        f"{card['algorithm']} on {card['env_id']}: {card['timesteps']:,} steps in "
+        f"{card['wall_clock_s']:.0f} s; {evaluation_summary(card['evaluation'])}"
+    )
+    print(f"wrote {Path(args.out) / 'model.zip'} and its card model.json")
+    return 0
