@@ -45,20 +45,25 @@ _CRASHED, _PERCHED, _TRUNCATED, _ERROR = range(4)
 
 @jit_parallel
 def _step_all(
-    handles, layout, buffers, constants, carried, action_type, actions, plane_rots, outs, scoring, episode
+    handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring, episode,
+    xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
 ):
     """Step every vehicle one control period: physics, task verdict, observation.
 
-    The first five are :func:`perch_gym.kernel.control_step`'s groups, one
-    entry per vehicle (``layout`` shared); ``scoring`` and ``episode`` are the
-    task's inputs and per-vehicle results, in the orders unpacked below
-    (built by :meth:`PerchVectorEnv._allocate`).
+    ``handles``, ``layout``, ``constants``, ``carried`` and ``buffers`` are
+    :func:`perch_gym.kernel.control_step`'s groups, one entry per vehicle
+    (``layout`` shared); ``scoring`` and ``episode`` are the task's inputs and
+    per-vehicle results, in the orders unpacked below (built by
+    :meth:`PerchVectorEnv._allocate`). The buffers (one typed list each, in
+    :func:`perch_gym.kernel.data_buffers`' order) come last and one by one:
+    numba dispatches a tuple of typed lists, star arguments included, some
+    100 us slower than the lists themselves (measured, 2026-12-16).
     """
+    buffers = (xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings)
     models, datas = handles
     rules, pad_height, centres, hover_powers, max_speeds, incline_rads = scoring
     previous_actions, progress, terms, states, obs, flags, rewards = episode
     body_id = layout[1]
-    xmats, qposs, qvels = buffers[0], buffers[1], buffers[2]
     rotor_states = carried[0]
     for vehicle in prange(actions.shape[0]):
         i = np.intp(vehicle)  # prange counts unsigned; lists index signed
@@ -265,7 +270,6 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         _step_all(
             self._handles,
             self._layout,
-            self._buffers,
             self._constants,
             self._carried,
             self._action_type,
@@ -274,6 +278,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             self._outs,
             self._scoring,
             self._episode,
+            *self._buffers,
         )
         self._energies += self._outs[:, kernel.OUT_ENERGY]
         self._times += self.envs[0].dt
