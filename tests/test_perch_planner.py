@@ -186,3 +186,24 @@ def test_terminal_thrust_cap_is_met_by_a_reversed_plan_onto_a_steep_slope() -> N
     assert abs(free.sample(free.duration).thrust) > 4.5
     assert abs(capped.sample(capped.duration).thrust) <= 3.0 + 1e-6
     _assert_within_limits_on_dense_grid(capped)
+
+
+def test_plan_optimises_on_one_blas_thread_and_restores_the_count() -> None:
+    # The optimiser's BLAS calls are tiny: more threads only cost hand-offs (docs/performance.md).
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    planner = PerchPlanner(PerchProblem(incline_deg=45.0, mass_kg=MASS_KG))
+    seen: list[set[int]] = []
+    objective = planner.objective
+
+    def recording(x: np.ndarray, head: np.ndarray) -> tuple[float, np.ndarray]:
+        seen.append({lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"})
+        return objective(x, head)
+
+    planner.objective = recording
+    with threadpool_limits(limits=2, user_api="blas"):
+        plan = planner.plan()
+        after = {lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"}
+    assert plan.converged and seen
+    assert all(counts == {1} for counts in seen)
+    assert after == {2}

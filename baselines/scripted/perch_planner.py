@@ -12,12 +12,14 @@ Array conventions are those of :mod:`perch_gym.baselines.scripted.minco`.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import minimize
+from threadpoolctl import ThreadpoolController
 
 from perch_gym.baselines.scripted import flatness
 from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables
@@ -32,6 +34,12 @@ _DEPTH_SCALE_M = 0.05
 # 0-180 deg and perturbed starts, cuts L-BFGS iterations by ~20-30 % (wall: ~130 -> ~100)
 # without landing in worse local minima.
 _TERMINAL_SCALE = 3.0
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_threads() -> ThreadpoolController:
+    """The BLAS libraries loaded with NumPy and SciPy (found once: the search takes ~2 ms)."""
+    return ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -434,20 +442,26 @@ class PerchPlanner:
             (None if lo is None else lo / k, None if hi is None else hi / k)
             for (lo, hi), k in zip(self.bounds(), scale)
         ]
-        result = minimize(
-            scaled_objective,
-            x0 / scale,
-            args=(head,),
-            jac=True,
-            method="L-BFGS-B",
-            bounds=bounds,
-            options={
-                "maxiter": self.config.max_iterations,
-                "gtol": self.config.gradient_tolerance,
-                "ftol": self.config.cost_tolerance if warm_start is None else self.config.warm_cost_tolerance,
-                "maxcor": 10,
-            },
-        )
+        # One BLAS thread while optimising: every BLAS call here is tiny, and the
+        # OpenBLAS pools of NumPy and of SciPy (the L-BFGS-B and banded solves)
+        # otherwise hand them to worker threads that wait on each other; on 2 cores
+        # busy with other work that made a plan 5-15x slower (docs/performance.md).
+        config = self.config
+        with _blas_threads().limit(limits=1, user_api="blas"):
+            result = minimize(
+                scaled_objective,
+                x0 / scale,
+                args=(head,),
+                jac=True,
+                method="L-BFGS-B",
+                bounds=bounds,
+                options={
+                    "maxiter": config.max_iterations,
+                    "gtol": config.gradient_tolerance,
+                    "ftol": config.cost_tolerance if warm_start is None else config.warm_cost_tolerance,
+                    "maxcor": 10,
+                },
+            )
         elapsed = time.perf_counter() - began
         decision = result.x * scale
         return PerchPlan(
