@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables
+from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables, system_pattern
 from tests.gradcheck import assert_gradient, central_difference
 
 
@@ -213,3 +213,27 @@ def test_evaluate_outside_trajectory_raises() -> None:
     traj = MincoTrajectory(np.zeros((3, 3)), np.ones((3, 3)), np.zeros((3, 0)), [1.0])
     with pytest.raises(ValueError, match="t must lie"):
         traj.evaluate(1.5)
+
+
+@pytest.mark.parametrize(("s", "pieces"), [(3, 1), (3, 3), (4, 2)])
+def test_system_pattern_rebuilds_the_minco_system_and_effort(s: int, pieces: int) -> None:
+    # The dense pattern compiled code uses: M c = b with b the boundary values at their rows
+    # (0 on continuity rows), and the effort sum_i c_high . (gain T_i^exponent) c_high.
+    rng = np.random.default_rng(40 + s + pieces)
+    head, tail, waypoints, durations = _random_problem(rng, s, pieces)
+    traj = MincoTrajectory(head, tail, waypoints, durations, s)
+    pattern = system_pattern(s, pieces)
+    n = 2 * s * pieces
+    matrix = np.zeros((n, n))
+    matrix[pattern.const_rows, pattern.const_cols] = pattern.const_vals
+    powers = durations[pattern.var_piece] ** pattern.var_exponent
+    matrix[pattern.var_rows, pattern.var_cols] = pattern.var_gain * powers
+    rhs = np.zeros((n, 3))
+    rhs[pattern.head_rows], rhs[pattern.waypoint_rows], rhs[pattern.tail_rows] = head.T, waypoints.T, tail.T
+    np.testing.assert_allclose(matrix @ traj.coefficients.reshape(n, 3), rhs, atol=1e-9)
+    high = traj.coefficients[:, s:]
+    gains = [pattern.effort_gain * t**pattern.effort_exponent for t in durations]
+    effort = sum(np.einsum("kx,kl,lx->", high[i], gains[i], high[i]) for i in range(pieces))
+    assert effort == pytest.approx(traj.control_effort(), rel=1e-10)
+    with pytest.raises(ValueError, match="s in"):
+        system_pattern(5, 2)

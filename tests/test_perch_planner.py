@@ -25,8 +25,9 @@ def test_planner_config_rejects_bad_s() -> None:
         PlannerConfig(s=2)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "reference"])
 @pytest.mark.parametrize("incline", [90.0, 45.0, 135.0])
-def test_objective_gradient_matches_central_differences_1e5(incline: float) -> None:
+def test_objective_gradient_matches_central_differences_1e5(incline: float, compiled: bool) -> None:
     """Whole cost (effort + time + active penalties) against differences (1e-5 rel)."""
     planner = PerchPlanner(PerchProblem(incline_deg=incline, mass_kg=MASS_KG))
     head = planner.hover_state()
@@ -37,9 +38,33 @@ def test_objective_gradient_matches_central_differences_1e5(incline: float) -> N
     traj = planner.trajectory(x, head)
     _, values, _ = traj.grid(planner.config.samples_per_piece, 4)
     assert planner._sample_penalty(values)[0].max() > 0.0  # penalties really are active
-    value, grad = planner.objective(x, head)
-    numeric = central_difference(lambda y: planner.objective(y, head)[0], x, 1e-6)
+    objective = planner.objective if compiled else planner.objective_reference
+    value, grad = objective(x, head)
+    numeric = central_difference(lambda y: objective(y, head)[0], x, 1e-6)
     assert_gradient(grad, numeric)
+
+
+@pytest.mark.parametrize(("s", "pieces"), [(3, 1), (3, 2), (4, 3)])
+@pytest.mark.parametrize("incline", [30.0, 90.0, 110.0, 150.0])
+def test_compiled_objective_equals_the_reference_to_rounding(incline: float, s: int, pieces: int) -> None:
+    # Every term active somewhere: the least height, the slide bound, the thrust cap (reversed above 95 deg).
+    problem = PerchProblem(
+        incline_deg=incline,
+        mass_kg=MASS_KG,
+        min_height_m=-0.3,
+        max_terminal_slide_m_s=0.2,
+        max_terminal_thrust_m_s2=5.0,
+        min_terminal_normal_speed_m_s=0.1,
+    )
+    planner = PerchPlanner(problem, PlannerConfig(s=s, num_pieces=pieces, time_weight=800.0))
+    rng = np.random.default_rng(int(incline) + 10 * s + pieces)
+    head = planner.hover_state() + rng.normal(scale=0.3, size=(3, s))
+    for _ in range(5):
+        x = planner.initial_guess(head) + rng.normal(scale=0.4, size=planner.initial_guess(head).shape)
+        value, grad = planner.objective(x, head)
+        ref_value, ref_grad = planner.objective_reference(x, head)
+        assert value == pytest.approx(ref_value, rel=1e-11)
+        np.testing.assert_allclose(grad, ref_grad, rtol=1e-9, atol=1e-11 * np.abs(ref_grad).max())
 
 
 def test_penalty_gradient_matches_central_differences_1e5() -> None:

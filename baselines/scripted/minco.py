@@ -190,6 +190,70 @@ def _layout(s: int, pieces: int) -> _Layout:
     )
 
 
+class SystemPattern(NamedTuple):
+    """The MINCO matrix of one (s, N) as dense (row, column) entries, for compiled code.
+
+    Attributes:
+        const_rows, const_cols, const_vals: the entries that do not depend on the durations.
+        var_rows, var_cols, var_piece, var_exponent, var_gain: the entries
+            ``var_gain * T[var_piece] ** var_exponent``.
+        head_rows, waypoint_rows, tail_rows: as :attr:`MincoTrajectory.head_rows` and so on.
+        end_rows, end_piece, end_order: each row that evaluates derivative
+            ``end_order`` of piece ``end_piece`` at its end time.
+        ff: ``(2s, 2s)`` ``m! / (m - d)!`` (0 for m < d).
+        effort_gain, effort_exponent: ``(s, s)``; piece i's effort matrix over its
+            coefficients of order >= s is ``effort_gain * T_i ** effort_exponent``.
+
+    """
+
+    const_rows: np.ndarray
+    const_cols: np.ndarray
+    const_vals: np.ndarray
+    var_rows: np.ndarray
+    var_cols: np.ndarray
+    var_piece: np.ndarray
+    var_exponent: np.ndarray
+    var_gain: np.ndarray
+    head_rows: np.ndarray
+    waypoint_rows: np.ndarray
+    tail_rows: np.ndarray
+    end_rows: np.ndarray
+    end_piece: np.ndarray
+    end_order: np.ndarray
+    ff: np.ndarray
+    effort_gain: np.ndarray
+    effort_exponent: np.ndarray
+
+
+def system_pattern(s: int, pieces: int) -> SystemPattern:
+    """The :class:`SystemPattern` of the MINCO system for s in {3, 4} and N = ``pieces`` >= 1."""
+    if s not in (3, 4) or pieces < 1:
+        raise ValueError(f"need s in (3, 4) and pieces >= 1, got s={s!r}, pieces={pieces!r}")
+    lay = _layout(s, pieces)
+    shift = lay.kl + lay.ku
+
+    def dense(band: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        band_row, col = band
+        return (band_row - shift + col).astype(np.int64), col.astype(np.int64)
+
+    gain, exponent = _effort_tables(s)
+    ints = [np.asarray(a, dtype=np.int64) for a in (lay.head_rows, lay.waypoint_rows, lay.tail_rows)]
+    ends = [np.asarray(a, dtype=np.int64) for a in (lay.end_rows, lay.end_piece, lay.end_order)]
+    return SystemPattern(
+        *dense(lay.const_ab),
+        lay.const_val.astype(float),
+        *dense(lay.var_ab),
+        np.asarray(lay.var_src[0], dtype=np.int64),
+        np.asarray(lay.var_exponent, dtype=np.int64),
+        lay.var_gain.astype(float),
+        *ints,
+        *ends,
+        _basis_tables(2 * s - 1, 2 * s)[0].astype(float),
+        gain.astype(float),
+        np.asarray(exponent, dtype=np.int64),
+    )
+
+
 class MincoGradient(NamedTuple):
     """Gradient of a cost with respect to MINCO's parameters.
 

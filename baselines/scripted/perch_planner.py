@@ -21,8 +21,8 @@ import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import ThreadpoolController
 
-from perch_gym.baselines.scripted import flatness
-from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables
+from perch_gym.baselines.scripted import flatness, planner_kernel
+from perch_gym.baselines.scripted.minco import MincoTrajectory, check_state, grid_tables, system_pattern
 from perch_gym.baselines.scripted.perch_problem import PerchProblem
 from perch_gym.params import GRAVITY
 
@@ -265,6 +265,23 @@ class PerchPlanner:
         step = self.config.penalty_weight * trapezoid / k  # dP/dT per unit phi, per sample
         unit_t = np.ascontiguousarray(unit[:, :4].reshape(-1, 2 * self.config.s).T)
         self._penalty_tables = (step, fractions, unit_t)
+        self._kernel_tables = planner_kernel.ObjectiveTables(
+            self.config.s,
+            pieces,
+            self._n_q,
+            np.ascontiguousarray(self._end, dtype=float),
+            np.ascontiguousarray(rot, dtype=float),
+            np.ascontiguousarray(self._direction, dtype=float),
+            float(GRAVITY),
+            float(self.config.time_weight),
+            *system_pattern(self.config.s, pieces),
+            np.ascontiguousarray(unit, dtype=float),
+            np.ascontiguousarray(fractions, dtype=float),
+            step,
+            np.ascontiguousarray(self._plane_normal, dtype=float),
+            self._violation_scale,
+            self._violation_offset,
+        )
 
     # ---- decision vector ----------------------------------------------------
 
@@ -389,7 +406,18 @@ class PerchPlanner:
     # ---- objective ------------------------------------------------------------------
 
     def objective(self, x: np.ndarray, head: np.ndarray) -> tuple[float, np.ndarray]:
-        """Cost and exact gradient at decision ``x`` from ``head`` (3, s)."""
+        """Cost and exact gradient at decision ``x`` from ``head`` (3, s): compiled.
+
+        The same as :meth:`objective_reference` to rounding, in one compiled call
+        (:mod:`perch_gym.baselines.scripted.planner_kernel`); L-BFGS-B calls this.
+        """
+        x = np.ascontiguousarray(x, dtype=float)
+        head = np.ascontiguousarray(head, dtype=float)
+        value, grad = planner_kernel.objective(x, head, self._kernel_tables)
+        return float(value), grad
+
+    def objective_reference(self, x: np.ndarray, head: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and exact gradient at decision ``x`` from ``head`` (3, s), step by step in NumPy."""
         waypoints, durations, slope, terminal = self._unpack(x)
         tail = self._tail(terminal)
         s = self.config.s
