@@ -17,9 +17,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from perch_gym._jit import jit
+# Compiled whether or not the physics can link MuJoCo (perch_gym._jit): nothing here calls it.
+# NUMBA_DISABLE_JIT=1 still runs it as Python.
+jit = numba.njit(cache=True, nogil=True)
 
 
 class ObjectiveTables(NamedTuple):
