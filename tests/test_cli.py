@@ -127,8 +127,9 @@ def test_perf_outputs_from_results(tmp_path):
     assert [p.name for p in paths] == ["perf.json", "perf.md", "perf.png"]
     table = (tmp_path / "perf.md").read_text()
     assert table == perf.perf_table(results)
-    assert f"/ HoverAviary ({perf.HOVER_AVIARY_STEPS_PER_S:,.0f})" in table.splitlines()[0]
-    assert "| env step, rates | 1.81e+04 | 0.4525 | 10 |" in table
+    # no column divides by a peer's rate from another day
+    assert table.splitlines()[0].split("|")[1:-1] == [" what ", " steps/s ", " / raw physics "]
+    assert "| env step, rates | 1.81e+04 | 0.4525 |" in table
     assert "SB3" not in table and "MINCO" not in table
     assert "Perching MPC solve time per cycle, closed loop (ms)" in table
     assert "| 412 | 0.61 | 1.9 | 2.75 | 3 |" in table

@@ -33,10 +33,6 @@ _HOVER_ACTIONS = {
     "motors": np.full(4, 0.5, dtype=np.float32),  # the hover throttle through the ESC curve
 }
 ENV_ID = "perch_gym/PerchCeiling-v0"
-# The peer's figure: gym-pybullet-drones HoverAviary, 500 Hz physics / 100 Hz
-# control, on this machine class (figure given in issue 2): 1,540-1,810 env
-# steps/s; the best of them. Every "/ HoverAviary" ratio divides by it.
-HOVER_AVIARY_STEPS_PER_S = 1810.0
 # The envs' default task timing (what ENV_ID runs at).
 _TASK = TaskConfig()
 # Open-loop hover drifts: start over every this many control steps (2 s).
@@ -269,9 +265,6 @@ def run(n_steps: int = 5000, repeats: int = 3, progress: Any = None) -> dict[str
         results["env_steps_per_s"][action_type] = env_rate(action_type, n_steps, repeats)
         tick()
     results["env_over_raw"] = {k: v / raw for k, v in results["env_steps_per_s"].items()}
-    results["env_over_hover_aviary"] = {
-        k: v / HOVER_AVIARY_STEPS_PER_S for k, v in results["env_steps_per_s"].items()
-    }
     vector_steps = max(n_steps // 2, 500)
     results["vector_async_2_workers_steps_per_s"] = vector_rate(2, vector_steps)
     results["vector_sync_2_envs_steps_per_s"] = vector_rate(2, vector_steps, mode="sync")
@@ -285,50 +278,42 @@ def run(n_steps: int = 5000, repeats: int = 3, progress: Any = None) -> dict[str
 
 
 def _throughput_rows(results: dict[str, Any]) -> list[list[Any]]:
-    """[what, steps/s, / raw physics, / HoverAviary] for every rate in ``results``."""
-    raw, aviary = results["raw_mj_step_per_s"], HOVER_AVIARY_STEPS_PER_S
+    """[what, steps/s, / raw physics] for every rate in ``results``."""
+    raw = results["raw_mj_step_per_s"]
     rows = [
-        [f"raw mj_step (nstep={results['substeps']})", raw, 1.0, raw / aviary],
-        [
-            "QuadSim.step (compiled loop)",
-            results["sim_steps_per_s"],
-            results["sim_over_raw"],
-            results["sim_steps_per_s"] / aviary,
-        ],
+        [f"raw mj_step (nstep={results['substeps']})", raw, 1.0],
+        ["QuadSim.step (compiled loop)", results["sim_steps_per_s"], results["sim_over_raw"]],
     ]
     interpreted = results["interpreted_sim_steps_per_s"]
-    rows.append(["QuadSim.step, same loop interpreted", interpreted, interpreted / raw, interpreted / aviary])
+    rows.append(["QuadSim.step, same loop interpreted", interpreted, interpreted / raw])
     for kind, rate in results["env_steps_per_s"].items():
-        rows.append([f"env step, {kind}", rate, rate / raw, rate / aviary])
+        rows.append([f"env step, {kind}", rate, rate / raw])
     for label, key in (
         ("gymnasium async vector env, 2 workers", "vector_async_2_workers_steps_per_s"),
         ("gymnasium sync vector env, 2 envs", "vector_sync_2_envs_steps_per_s"),
         ("SB3 SubprocVecEnv, 2 workers", "sb3_subproc_2_workers_steps_per_s"),
     ):
         if results[key] is not None:
-            rows.append([f"{label} (total)", results[key], results[key] / raw, results[key] / aviary])
+            rows.append([f"{label} (total)", results[key], results[key] / raw])
     return rows
 
 
 def _batched_rows(results: dict[str, Any]) -> list[list[Any]]:
-    """[N, steps/s 1 thread, / raw, steps/s 2 threads, / raw, 2 threads / 1, / HoverAviary] per batch size."""
+    """[N, steps/s 1 thread, / raw, steps/s 2 threads, / raw, 2 threads / 1] per batch size."""
     raw, rates = results["raw_mj_step_per_s"], results.get("batched_steps_per_s") or {}
     one, two = rates.get("1", {}), rates.get("2", {})
     rows = []
     for n, single in one.items():
         both = two.get(n)
-        best = max(single, both or 0.0)
-        rows.append(
-            [n, single, single / raw]
-            + ([both, both / raw, both / single] if both else ["-", "-", "-"])
-            + [best / HOVER_AVIARY_STEPS_PER_S]
-        )
+        rows.append([n, single, single / raw] + ([both, both / raw, both / single] if both else ["-", "-", "-"]))
     return rows
 
 
 def perf_table(results: dict[str, Any]) -> str:
     """The Markdown report: throughput with its ratios, the batched env, then MINCO planning times."""
-    headers = ["what", "steps/s", "/ raw physics", f"/ HoverAviary ({HOVER_AVIARY_STEPS_PER_S:,.0f})"]
+    # No peer column: a peer's rate from another day moves with that day's machine speed, and
+    # gym-pybullet-drones does not install from PyPI here to be timed in the same run.
+    headers = ["what", "steps/s", "/ raw physics"]
     table = markdown_table(headers, _throughput_rows(results))
     batched = _batched_rows(results)
     if batched:
@@ -339,7 +324,6 @@ def perf_table(results: dict[str, Any]) -> str:
             "steps/s, 2 threads",
             "/ raw",
             "2 threads / 1",
-            "best / HoverAviary",
         ]
         table += "\nPerchVectorEnv (one compiled call per step, total env steps/s)\n\n"
         table += markdown_table(headers, batched)
