@@ -259,6 +259,18 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             info = self._autoreset(ended, info)
         return self._obs.copy(), rewards, terminated, truncated, info
 
+    def set_wind(self, vehicle: int, wind_world: np.ndarray) -> None:
+        """Steady wind (m/s, world) on one vehicle from its next step, as ``QuadSim.set_wind``.
+
+        It lasts until set again or the vehicle is reset (its reset brings
+        back its env's own wind). Not with ``turbulence``, which plays its own.
+        """
+        if self._wind_played:
+            raise ValueError("set_wind: this vector env plays turbulence; make it without turbulence")
+        if not 0 <= vehicle < self.num_envs:
+            raise ValueError(f"vehicle must be in [0, {self.num_envs - 1}], got {vehicle}")
+        self._configs["wind"][vehicle] = np.asarray(wind_world, dtype=np.float64)
+
     def _compiled_step(self) -> None:
         if COMPILED:
             numba.set_num_threads(self.num_threads)

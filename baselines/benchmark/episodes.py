@@ -98,20 +98,21 @@ def policy_factory(source: str):
     return lambda env: loaded
 
 
-def _one_thread() -> None:
-    # Parallel workers each own a core: torch's own thread pool would oversubscribe it.
+def one_thread() -> None:
+    """One torch thread: parallel workers each own a core, and torch's own pool would oversubscribe it."""
     import torch
 
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
 
 
-def _perch_deadline(task: EpisodeTask) -> float:
+def perch_deadline(task: EpisodeTask) -> float:
+    """The time by which the gust test's policy must have perched, s."""
     return task.episode_seconds if task.episode_seconds is not None else gust.PERCH_DEADLINE_S
 
 
-def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool = False) -> gym.Env:
-    """The benchmark's env for ``task``: ``perch_gym/Perch-v0`` at its incline and action type."""
+def env_kwargs(task: EpisodeTask, max_episode_seconds: float | None) -> dict[str, Any]:
+    """The ``PerchEnv`` arguments of ``task``'s env (a single env's and a batch's alike)."""
     kwargs: dict[str, Any] = {
         "incline_deg": task.incline_deg,
         "randomize": task.randomize,
@@ -119,6 +120,12 @@ def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool 
     }
     if max_episode_seconds is not None:
         kwargs["max_episode_seconds"] = max_episode_seconds
+    return kwargs
+
+
+def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool = False) -> gym.Env:
+    """The benchmark's env for ``task``: ``perch_gym/Perch-v0`` at its incline and action type."""
+    kwargs = env_kwargs(task, max_episode_seconds)
     if render:
         kwargs.update(render_mode="rgb_array", width=VIDEO_SIZE[0], height=VIDEO_SIZE[1])
     return gym.make("perch_gym/Perch-v0", **kwargs)
@@ -152,7 +159,7 @@ def _nominal_result(task: EpisodeTask) -> dict[str, Any]:
 
 
 def _gust_result(task: EpisodeTask) -> dict[str, Any]:
-    deadline = _perch_deadline(task)
+    deadline = perch_deadline(task)
     if task.kind == "gust":
         env = make_env(task, gust.gust_episode_seconds(task.gust_seconds, deadline))
         result = gust.perched_gust_test(
@@ -184,7 +191,7 @@ def _video_result(task: EpisodeTask) -> dict[str, Any]:
 
 def run_task(task: EpisodeTask) -> dict[str, Any]:
     """Run one task in this process and return its JSON-able result."""
-    _one_thread()
+    one_thread()
     if task.kind == "nominal":
         return _nominal_result(task)
     if task.kind in ("gust", HOVER_REFERENCE):

@@ -79,6 +79,57 @@ def _check_length(env: Any, needed_s: float) -> None:
         raise ValueError(f"max_episode_seconds must be >= {needed_s:g} s for this gust test, got {limit:g}")
 
 
+class PerchedGust:
+    """One vehicle's perched gust test, step by step: wait for the perch, then blow and record.
+
+    The single env (:func:`perched_gust_test`) and a batch of vehicles
+    (:mod:`perch_gym.baselines.benchmark.batches`) both drive it: before each
+    step :meth:`wind` gives the wind to set (None: leave it off), after each
+    step :meth:`observe` takes the step's ``info`` and says whether the test
+    is over. Arguments as :func:`perched_gust_test`'s.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        speed_m_s: float = GUST_SPEED_M_S,
+        seconds: float = GUST_SECONDS,
+        perch_deadline_s: float = PERCH_DEADLINE_S,
+        settle_s: float = PERCHED_BEFORE_GUST_S,
+        turbulence: TurbulenceParams | None = None,
+    ) -> None:
+        self.env, self.speed_m_s, self.seconds, self.turbulence = env, speed_m_s, seconds, turbulence
+        self.perch_deadline_s, self.settle_s = perch_deadline_s, settle_s
+        self.perched_since: float | None = None
+        self.gust_start: float | None = None
+        self.window: list[np.ndarray] = []
+        self._winds: Iterator[np.ndarray] | None = None
+
+    def wind(self) -> np.ndarray | None:
+        """The wind (world, m/s) to set for the next step; None before the gust starts."""
+        return None if self._winds is None else next(self._winds)
+
+    def observe(self, info: dict[str, Any]) -> bool:
+        """Take one step's ``info``; True when the test is over (the window full, or no perch in time)."""
+        now = float(info["time_s"])
+        if self.gust_start is None:
+            since = self.perched_since
+            self.perched_since = (since if since is not None else now) if info["perched"] else None
+            if self.perched_since is not None and now - self.perched_since >= self.settle_s - 1e-9:
+                self.gust_start = now
+                self._winds = gust_winds(self.env, self.speed_m_s, self.turbulence)
+                return False
+            return now >= self.perch_deadline_s + self.settle_s
+        self.window.append(np.array(info["position"], dtype=float))
+        return now - self.gust_start >= self.seconds - 1e-9
+
+    def result(self, crashed: bool, compute: list[float]) -> dict[str, Any]:
+        """The test's result (see :func:`perched_gust_test`) once it is over; ``crashed`` at its end."""
+        dt = self.env.unwrapped.dt
+        held = self.gust_start is not None and not crashed and len(self.window) >= round(self.seconds / dt)
+        return gust_result(self.gust_start is not None, held, self.gust_start, self.window, compute, dt)
+
+
 def perched_gust_test(
     env: Any,
     policy_factory: PolicyFactory,
@@ -113,29 +164,20 @@ def perched_gust_test(
     policy = policy_factory(env)
     obs, info = env.reset(seed=seed)
     env.unwrapped.sim.set_wind(np.zeros(3))
-    perched_since, gust_start, window, compute, wind = None, None, [], [], None
+    test = PerchedGust(env, speed_m_s, seconds, perch_deadline_s, settle_s, turbulence)
+    compute: list[float] = []
     terminated = truncated = False
     while not (terminated or truncated):
         action, wall = act(policy, obs, not compute)
         compute.append(wall)
+        wind = test.wind()
         if wind is not None:
-            env.unwrapped.sim.set_wind(next(wind))
+            env.unwrapped.sim.set_wind(wind)
         obs, _, terminated, truncated, info = env.step(action)
-        now = float(info["time_s"])
-        if gust_start is None:
-            perched_since = (perched_since if perched_since is not None else now) if info["perched"] else None
-            if perched_since is not None and now - perched_since >= settle_s - 1e-9:
-                gust_start = now
-                wind = gust_winds(env, speed_m_s, turbulence)
-            elif now >= perch_deadline_s + settle_s:
-                break
-            continue
-        window.append(np.array(info["position"], dtype=float))
-        if now - gust_start >= seconds - 1e-9:
+        if test.observe(info):
             break
     env.unwrapped.sim.set_wind(np.zeros(3))
-    held = gust_start is not None and not info["crashed"] and len(window) >= round(seconds / env.unwrapped.dt)
-    return _gust_result(gust_start is not None, held, gust_start, window, compute, env.unwrapped.dt)
+    return test.result(bool(info["crashed"]), compute)
 
 
 def hover_gust_test(
@@ -166,15 +208,16 @@ def hover_gust_test(
         obs, _, terminated, truncated, info = env.step(action)
         window.append(np.array(info["position"], dtype=float))
     sim.set_wind(np.zeros(3))
-    return _gust_result(True, not info["crashed"] and not terminated, 0.0, window, compute, env.unwrapped.dt)
+    return gust_result(True, not info["crashed"] and not terminated, 0.0, window, compute, env.unwrapped.dt)
 
 
 ERROR_EVERY = 10  # steps between stored samples of the error series
 
 
-def _gust_result(
+def gust_result(
     perched: bool, held: bool, gust_start: float | None, window: list, compute: list, dt: float
 ) -> dict:
+    """A gust test's result from its window of positions and its predict wall times, s."""
     positions = np.array(window).reshape(-1, 3)
     error = np.linalg.norm(positions - positions.mean(axis=0), axis=1) if len(window) else np.zeros(0)
     return {

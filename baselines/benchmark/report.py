@@ -115,6 +115,10 @@ def build_results(config: Any, outcome: Any) -> dict[str, Any]:
             records, {p.name: p.trained_at_deg for p in outcome.policies}
         ),
         "videos": videos,
+        "profile": {
+            **{part: round(seconds, 3) for part, seconds in outcome.profile.items()},
+            "report_s": None,  # filled in by write_report, once the other outputs are written
+        },
     }
 
 
@@ -280,12 +284,27 @@ def write_report(config: Any, outcome: Any) -> list[Path]:
     """Write every output under ``config.out``; return their paths."""
     from perch_gym.baselines.benchmark.figures import write_figures
 
+    start = time.perf_counter()
     out = Path(config.out)
     results = build_results(config, outcome)
     outcome.results = results
     paths = [
-        write_json_atomic(out / "results.json", results),
         write_text_atomic(out / "results.md", markdown_report(results)),
         write_text_atomic(out / "results.csv", csv_report(results["records"])),
     ]
-    return paths + write_figures(results, outcome.episodes, out) + [Path(v) for v in results["videos"]]
+    paths += write_figures(results, outcome.episodes, out)
+    results["profile"]["report_s"] = round(time.perf_counter() - start, 3)
+    paths.insert(0, write_json_atomic(out / "results.json", results))
+    return paths + [Path(v) for v in results["videos"]]
+
+
+def profile_summary(results: dict[str, Any]) -> str:
+    """One line of where the wall clock went (``--profile``)."""
+    profile = results["profile"]
+    parts = ", ".join(
+        f"{part[:-2]} {seconds:.1f} s" for part, seconds in profile.items() if seconds is not None
+    )
+    return (
+        f"profile ({results['wall_clock_s']:.1f} s wall clock; the episode parts are summed over the "
+        f"workers, planning and MPC lie within predict): {parts}"
+    )

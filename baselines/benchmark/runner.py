@@ -28,6 +28,7 @@ from typing import Any
 from perch_gym.atomic_files import write_json_atomic
 from perch_gym.baselines.benchmark import gust
 from perch_gym.baselines.benchmark.backends import BACKENDS, run_tasks
+from perch_gym.baselines.benchmark.batches import new_profile
 from perch_gym.baselines.benchmark.episodes import (
     HOVER_REFERENCE,
     SCRIPTED,
@@ -253,6 +254,7 @@ class RunOutcome:
     wall_clock_s: float = 0.0
     paths: list[Path] = field(default_factory=list)
     results: dict[str, Any] = field(default_factory=dict)  # results.json's content
+    profile: dict[str, float] = field(default_factory=new_profile)  # summed over the batches run
 
     @property
     def policy_errors(self) -> list[str]:
@@ -294,8 +296,12 @@ def run_benchmark(config: BenchmarkConfig, progress: bool = True) -> RunOutcome:
         outcome.computed += 1
         bar.update(1)
 
+    def add_profile(profile: dict[str, float]) -> None:
+        for part, seconds in profile.items():
+            outcome.profile[part] += seconds
+
     with bar:
-        run_tasks([task for task, _ in todo], store, config.backend, config.workers)
+        run_tasks([task for task, _ in todo], store, config.backend, config.workers, add_profile)
     outcome.wall_clock_s = time.perf_counter() - start
     outcome.paths = write_report(config, outcome)
     return outcome
@@ -351,6 +357,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-video", dest="video", action="store_false", help="skip the MP4 per policy at 90 deg"
     )
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="print where the wall clock went (env, predict, planning, MPC, video, report); "
+        "results.json always holds it",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
@@ -382,10 +394,12 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
 
 def main(args: argparse.Namespace) -> int:
     """Run the benchmark from parsed options; print the tables; 2 if a policy could not be loaded."""
-    from perch_gym.baselines.benchmark.report import console_summary
+    from perch_gym.baselines.benchmark.report import console_summary, profile_summary
 
     outcome = run_benchmark(config_from_args(args), progress=sys.stderr.isatty())
     print(console_summary(outcome))
+    if args.profile:
+        print(profile_summary(outcome.results))
     for path in outcome.paths:
         print(f"wrote {path}")
     return EXIT_POLICY_ERROR if outcome.policy_errors else 0

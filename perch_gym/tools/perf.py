@@ -305,7 +305,9 @@ def _batched_rows(results: dict[str, Any]) -> list[list[Any]]:
     rows = []
     for n, single in one.items():
         both = two.get(n)
-        rows.append([n, single, single / raw] + ([both, both / raw, both / single] if both else ["-", "-", "-"]))
+        rows.append(
+            [n, single, single / raw] + ([both, both / raw, both / single] if both else ["-", "-", "-"])
+        )
     return rows
 
 
