@@ -87,7 +87,7 @@ def group_batches(tasks: list[EpisodeTask], workers: int = 1) -> list[list[Episo
             batches.append([task])
         else:
             cells.setdefault(cell_of(task), []).append(task)
-    batches = list(cells.values()) + batches
+    batches += list(cells.values())  # the videos first: the longest tasks, started first, end first
     while len(batches) < workers and max(len(b) for b in batches) > 1:
         largest = max(batches, key=len)
         batches.remove(largest)

@@ -426,6 +426,11 @@ class PerchEnv(gym.Env):
         return step_info(self.sim, state, pads, perched, crashed, terms, perched_time, hold, physics_error)
 
     # ---------------------------------------------------------------- render
+    @property
+    def renderer(self) -> EpisodeRenderer | None:
+        """What draws the frames (None without a ``render_mode``)."""
+        return self._renderer
+
     def render(self) -> np.ndarray | None:
         """Render the scene with a camera that frames the vehicle and the board."""
         if self._renderer is None:

@@ -31,6 +31,8 @@ class EpisodeRenderer:
 
     def __init__(self, sim: QuadSim, mode: str, width: int, height: int) -> None:
         self.sim, self.mode, self.width, self.height = sim, mode, width, height
+        # Off: frames about 3x faster on a CPU renderer (the benchmark's MP4s), a flatter look.
+        self.shadows_and_reflections = True
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
         self._warned_no_display = False
@@ -54,6 +56,9 @@ class EpisodeRenderer:
         else:
             self._renderer.disable_depth_rendering()
         self._renderer.update_scene(self.sim.data, camera=self.camera(), scene_option=self._scene_option)
+        if not self.shadows_and_reflections:
+            flags = self._renderer.scene.flags
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         return self._renderer.render().copy()
 
     def camera(self) -> mujoco.MjvCamera:
