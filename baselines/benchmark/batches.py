@@ -54,9 +54,6 @@ _ROW_KEYS = (
 )
 # The parts of a run's wall clock (results.json's "profile"), seconds.
 PROFILE_PARTS = ("env_s", "predict_s", "planning_s", "mpc_s", "video_s", "other_s")
-# Per-vehicle policies batched with the others: measured slower than one process per episode?
-# (docs/benchmark/index.md, "Batched episodes": the scripted pipeline gains from batching too.)
-BATCH_PER_VEHICLE_POLICIES = True
 
 Episode = tuple[EpisodeTask, "dict[str, Any] | None", "str | None"]
 
@@ -75,15 +72,14 @@ def cell_of(task: EpisodeTask) -> tuple:
 def group_batches(tasks: list[EpisodeTask], workers: int = 1) -> list[list[EpisodeTask]]:
     """The tasks in batches: one per cell (a video alone), split until every worker has one.
 
-    A per-vehicle policy is batched only where :data:`BATCH_PER_VEHICLE_POLICIES` says so.
+    The scripted pipeline is batched too: a batch of its cells took the time
+    of the same episodes one by one (docs/benchmark/index.md, "Batched
+    episodes"), its planning being most of either.
     """
     cells: dict[tuple, list[EpisodeTask]] = {}
     batches: list[list[EpisodeTask]] = []
     for task in tasks:
-        alone = task.kind not in BATCHED_KINDS or (
-            is_factory_source(task.source) and not BATCH_PER_VEHICLE_POLICIES
-        )
-        if alone:
+        if task.kind not in BATCHED_KINDS:
             batches.append([task])
         else:
             cells.setdefault(cell_of(task), []).append(task)
