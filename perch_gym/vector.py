@@ -118,13 +118,21 @@ class PerchVectorEnv(gym.vector.VectorEnv):
     Args:
         num_envs: number of vehicles.
         num_threads: threads for the step (default: all numba threads, i.e. the cores).
+        inclines_deg: one ``incline_deg`` per vehicle (default: the shared one); the
+            board's incline changes only where it stands, not the scene or the task rules.
         **kwargs: the :class:`PerchEnv` arguments, shared by every vehicle.
 
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int, num_threads: int | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        num_threads: int | None = None,
+        inclines_deg: list[float] | None = None,
+        **kwargs: Any,
+    ) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and 1 <= num_envs <= 4096):
             raise ValueError(f"num_envs must be an integer in [1, 4096], got {num_envs!r}")
         max_threads = numba.config.NUMBA_NUM_THREADS
@@ -134,7 +142,15 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             raise ValueError("render_mode is not supported by PerchVectorEnv; render a single PerchEnv")
         self.num_envs = int(num_envs)
         self.num_threads = num_threads or max_threads
-        self.envs = [PerchEnv(**kwargs) for _ in range(self.num_envs)]
+        if inclines_deg is None:
+            self.envs = [PerchEnv(**kwargs) for _ in range(self.num_envs)]
+        elif len(inclines_deg) != self.num_envs or "incline_deg" in kwargs:
+            raise ValueError(
+                f"inclines_deg must hold {self.num_envs} inclines (one per vehicle) and replaces "
+                f"incline_deg; got {len(inclines_deg)} and incline_deg={kwargs.get('incline_deg')!r}"
+            )
+        else:
+            self.envs = [PerchEnv(incline_deg=incline, **kwargs) for incline in inclines_deg]
         first = self.envs[0]
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
@@ -288,7 +304,8 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             self._episode,
         )
         self._energies += self._outs[:, kernel.OUT_ENERGY]
-        self._times += self.envs[0].dt
+        # Each vehicle's MjData clock, as the single env reports it (adding dt here rounds otherwise).
+        self._times[:] = [env.sim.data.time for env in self.envs]
 
     def _advance_wind(self) -> None:
         """Every vehicle's wind over its next control step (as ``EpisodeWind.advance``)."""

@@ -15,9 +15,6 @@ from perch_gym.policies import policy_files
 
 HOLD_START = "tests.test_benchmark:HoldStart"  # a per-vehicle policy (module:factory)
 PPO = "ppo_PerchCeiling-v0"  # attitude actions, one batched predict per step
-# The vector env equals single envs to 1e-9 (tests/test_vector.py); its clock adds the control
-# period where the single env adds the physics steps, so times differ in their last bits.
-ATOL = 1e-9
 
 
 def cell(policy: str, source: str, action_type: str, incline: float, kind: str, n: int, **extra):
@@ -38,27 +35,21 @@ def cell(policy: str, source: str, action_type: str, incline: float, kind: str, 
     ]
 
 
-def assert_same_result(single: dict, batched: dict, where: str, atol: float = ATOL) -> None:
-    """Equal keys; booleans and None exactly, numbers (and lists of them) within ``atol``."""
-    assert set(single) == set(batched), where
-    for key, value in single.items():
-        if key == "compute_ms_per_step":  # a wall time
-            assert batched[key] is None or batched[key] > 0.0, where
-        elif value is None or isinstance(value, (bool, str)):
-            assert batched[key] == value, f"{where}: {key}"
-        elif isinstance(value, dict):
-            assert_same_result(value, batched[key], f"{where}: {key}", atol)
-        else:
-            np.testing.assert_allclose(batched[key], value, rtol=0.0, atol=atol, err_msg=f"{where}: {key}")
+def without_wall_time(result: dict) -> dict:
+    """A result minus ``compute_ms_per_step``, the one wall-clock figure (checked to be a time)."""
+    result = dict(result)
+    compute = result.pop("compute_ms_per_step")
+    assert compute is None or compute > 0.0
+    return result
 
 
-def fly_both(tasks: list[EpisodeTask], atol: float = ATOL) -> dict[str, float]:
-    """Per-episode results against one batch's; return the batch's profile."""
+def fly_both(tasks: list[EpisodeTask]) -> dict[str, float]:
+    """Per-episode results against one batch's, bit for bit; return the batch's profile."""
     profile = new_profile()
     batched = {task: result for task, result, error in run_batch(tasks, profile)}
-    assert list(batched) != [] and set(batched) == set(tasks)
+    assert set(batched) == set(tasks)
     for task in tasks:
-        assert_same_result(run_task(task), batched[task], f"episode {task.index}", atol)
+        assert without_wall_time(batched[task]) == without_wall_time(run_task(task)), f"episode {task.index}"
     return profile
 
 
@@ -71,30 +62,31 @@ def test_a_batch_of_per_vehicle_policies_flies_the_per_episode_episodes():
 
 def test_the_gust_tests_batched_equal_the_per_episode_tests():
     extra = {"episode_seconds": 4.0, "gust_seconds": 0.5}
-    # Perched: one SB3 vehicle (a batch of one predicts as the single env does: bit for bit).
-    perched = cell(PPO, str(policy_files(PPO)), "attitude", 0.0, "gust", 1, **extra)
+    perched = cell(PPO, str(policy_files(PPO)), "attitude", 0.0, "gust", 3, **extra)
     fly_both(perched)
-    assert run_task(perched[0])["held"]  # the gust blew on a perched vehicle
+    assert any(run_task(task)["held"] for task in perched)  # the gust blew on a perched vehicle
     fly_both(cell("hover", "hover", "rates", 90.0, "hover", 2, **extra))  # the hovering reference
 
 
 def test_an_sb3_batch_is_one_predict_per_step_and_keeps_the_per_episode_results(monkeypatch):
     from perch_gym.baselines.benchmark import episodes
 
-    tasks = cell(PPO, str(policy_files(PPO)), "attitude", 90.0, "nominal", 3, episode_seconds=0.5)
+    ppo = (PPO, str(policy_files(PPO)), "attitude")
+    tasks = cell(*ppo, 90.0, "nominal", 3, episode_seconds=0.5)
+    tasks += cell(*ppo, 0.0, "nominal", 2, episode_seconds=0.5)
+    assert len(group_batches(tasks)) == 1  # a shared policy flies its inclines together
     policy = episodes.policy_factory(tasks[0].source)(None)
     shapes = []
     predict = policy.predict
     monkeypatch.setattr(policy, "predict", lambda obs, *a: shapes.append(np.shape(obs)) or predict(obs, *a))
     batched = {task: result for task, result, _ in run_batch(tasks)}
     steps = max(r["steps"] for r in batched.values())
-    assert len(shapes) == steps and shapes[0] == (3, 32)  # one call per control step, stacked
+    assert len(shapes) == steps and shapes[0] == (5, 32)  # one call per control step, stacked
     assert [s[0] for s in shapes] == sorted((s[0] for s in shapes), reverse=True)  # only those flying
     monkeypatch.setattr(policy, "predict", predict)
-    # Batched inference rounds differently in the last bits of an action (~1e-7); over 50 steps
-    # that stays far below the metrics' resolution (docs/benchmark/index.md, "Batched episodes").
+    # Blocks of PREDICT_ROWS rows in both paths: the batch's actions are the single env's, bit for bit.
     for task in tasks:
-        assert_same_result(run_task(task), batched[task], f"episode {task.index}", atol=1e-5)
+        assert without_wall_time(batched[task]) == without_wall_time(run_task(task)), f"episode {task.index}"
 
 
 def test_batches_are_the_cells_split_over_the_workers_and_a_video_alone():
@@ -141,10 +133,10 @@ def test_resume_after_an_interruption_mid_batch_loses_no_finished_episode(tmp_pa
     assert sorted((tmp_path / "cut" / "episodes").glob("*.json")) == sorted(stored)
     resumed = run_benchmark(config(tmp_path / "cut", resume=True), progress=False)
     assert resumed.cached == 2 and resumed.computed == 2
-    # The same episodes as the uninterrupted run (the resumed batch is smaller: see the SB3 test's tolerance)
-    first = {json.dumps(e["task"]): e["result"] for e in whole.episodes}
+    # The same episodes as the uninterrupted run's, though the resumed batch holds only the rest
+    first = {json.dumps(e["task"]): without_wall_time(e["result"]) for e in whole.episodes}
     for episode in resumed.episodes:
-        assert_same_result(first[json.dumps(episode["task"])], episode["result"], "resumed", atol=1e-5)
+        assert without_wall_time(episode["result"]) == first[json.dumps(episode["task"])]
     profile = resumed.results["profile"]
     assert set(profile) == {*PROFILE_PARTS, "report_s"}
     assert profile["env_s"] > 0.0 and profile["report_s"] > 0.0

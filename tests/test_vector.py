@@ -156,3 +156,20 @@ def test_turbulent_wind_same_as_single_envs():
                 assert_info_equal(inf, info, i, where)
     assert resets >= n
     assert np.ptp(info["wind_m_s"][:, 0]) > 0.0  # the vehicles' winds differ
+
+
+def test_one_incline_per_vehicle_is_the_single_env_at_that_incline():
+    vec = PerchVectorEnv(2, inclines_deg=[0.0, 135.0], randomize=True)
+    singles = [gym.make("perch_gym/Perch-v0", incline_deg=a, randomize=True) for a in (0.0, 135.0)]
+    obs, info = vec.reset(seed=[4, 5])
+    np.testing.assert_allclose(info["incline_deg"], [0.0, 135.0], atol=1e-12)
+    actions = np.tile(np.array([0.45, 0.1, -0.1, 0.0], dtype=np.float32), (2, 1))
+    for _ in range(20):
+        obs, *_ = vec.step(actions)
+    for i, env in enumerate(singles):
+        env.reset(seed=4 + i)
+        for _ in range(20):
+            single_obs, *_ = env.step(actions[i])
+        np.testing.assert_allclose(obs[i], single_obs, atol=1e-9)
+    with pytest.raises(ValueError, match="inclines_deg must hold 2"):
+        PerchVectorEnv(2, inclines_deg=[0.0])

@@ -145,14 +145,18 @@ def _run_pool(batches: list[list[EpisodeTask]], on_result: OnResult, on_profile:
         workers, mp_context=context, initializer=_worker_setup, initargs=(os.getpid(), episodes)
     ) as pool:
         futures = {pool.submit(_batch_in_worker, batch): batch for batch in batches}
-        while waiting:
-            try:
-                episode = episodes.get(timeout=PARENT_POLL_S)
-            except queue.Empty:
-                _give_up_on_dead_batches(futures, waiting, episodes, on_result)
-                continue
-            waiting.discard(episode[0])
-            on_result(*episode)
+        try:
+            while waiting:
+                try:
+                    episode = episodes.get(timeout=PARENT_POLL_S)
+                except queue.Empty:
+                    _give_up_on_dead_batches(futures, waiting, episodes, on_result)
+                    continue
+                waiting.discard(episode[0])
+                on_result(*episode)
+        except BaseException:  # Ctrl-C or a failed write: start no more batches
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
         for future in futures:
             if future.exception() is None:
                 on_profile(future.result())

@@ -1,9 +1,9 @@
-"""A cell's episodes flown together: one ``PerchVectorEnv``, one batched ``predict`` per control step.
+"""Episodes flown together: one ``PerchVectorEnv``, one batched ``predict`` per control step.
 
-The episodes of one cell (policy, incline, condition) differ only in their
-seeds, so they fly side by side: vehicle i of a
+The episodes of a policy and condition differ only in their seeds and
+inclines, so they fly side by side (:func:`batch_of`): vehicle i of a
 :class:`~perch_gym.vector.PerchVectorEnv` is reset with episode i's seed
-(the one the per-episode path of :mod:`.episodes` gives it) and every
+(the one the per-episode path of :mod:`.episodes` gives it), at its own incline, and every
 control step is one compiled call for all of them. An SB3 policy is
 stateless: one ``predict`` on the stacked observations of the vehicles still
 flying. A ``module:factory`` policy (the scripted pipeline) keeps per-vehicle
@@ -63,14 +63,21 @@ def new_profile() -> dict[str, float]:
     return dict.fromkeys(PROFILE_PARTS, 0.0)
 
 
-def cell_of(task: EpisodeTask) -> tuple:
-    """What the episodes of one batch share: everything but the index, the seed and the stored path."""
-    return (task.policy, task.source, task.action_type, task.incline_deg, task.kind, task.randomize,
+def batch_of(task: EpisodeTask) -> tuple:
+    """What the episodes of one batch share: everything but the index, the seed and the stored path.
+
+    A shared policy (SB3, the hovering reference) flies all its inclines in one
+    batch, one ``predict`` a step for them all; a per-vehicle policy (the
+    scripted pipeline), whose time is its own and not the batch's, one
+    incline a batch, so that the workers share its long cells.
+    """
+    incline = task.incline_deg if is_factory_source(task.source) else None
+    return (task.policy, task.source, task.action_type, incline, task.kind, task.randomize,
             task.episode_seconds, task.gust_seconds)  # fmt: skip
 
 
 def group_batches(tasks: list[EpisodeTask], workers: int = 1) -> list[list[EpisodeTask]]:
-    """The tasks in batches: one per cell (a video alone), split until every worker has one.
+    """The tasks in batches (:func:`batch_of`; a video alone), split until every worker has one.
 
     The scripted pipeline is batched too: a batch of its cells took the time
     of the same episodes one by one (docs/benchmark/index.md, "Batched
@@ -82,7 +89,7 @@ def group_batches(tasks: list[EpisodeTask], workers: int = 1) -> list[list[Episo
         if task.kind not in BATCHED_KINDS:
             batches.append([task])
         else:
-            cells.setdefault(cell_of(task), []).append(task)
+            cells.setdefault(batch_of(task), []).append(task)
     batches += list(cells.values())  # the videos first: the longest tasks, started first, end first
     while len(batches) < workers and max(len(b) for b in batches) > 1:
         largest = max(batches, key=len)
@@ -139,7 +146,10 @@ class _Fleet:
         from perch_gym.vector import PerchVectorEnv
 
         self.profile = profile
-        self.vec = PerchVectorEnv(len(tasks), num_threads=1, **env_kwargs(tasks[0], max_episode_seconds))
+        kwargs = env_kwargs(tasks[0], max_episode_seconds)
+        del kwargs["incline_deg"]  # each vehicle its own task's
+        inclines = [task.incline_deg for task in tasks]
+        self.vec = PerchVectorEnv(len(tasks), num_threads=1, inclines_deg=inclines, **kwargs)
         self.seeds = [task.seed for task in tasks]
 
     def reset(self) -> tuple[np.ndarray, dict]:

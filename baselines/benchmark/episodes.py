@@ -73,6 +73,37 @@ class EpisodeTask:
 
 
 _POLICIES: dict[str, Any] = {}  # per process: an SB3 policy is loaded once and is stateless
+PREDICT_ROWS = 64  # an SB3 policy always predicts blocks of this many observations (see BlockPredictor)
+
+
+class BlockPredictor:
+    """An SB3 policy that predicts in blocks of :data:`PREDICT_ROWS` rows, one observation or many.
+
+    torch rounds a matrix product differently for different numbers of rows
+    (one observation against a batch: actions apart by ~1e-7, which a
+    perching flight can grow into another outcome). In blocks of a fixed
+    size, padded with zeros, an observation gets the same action bit for bit
+    wherever it lies in the block and whatever the other rows hold (checked
+    for every shipped policy), so a batch of vehicles flies exactly the
+    episodes that each would fly alone.
+    """
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """SB3's ``predict`` for ``(32,)`` or ``(n, 32)``: actions ``(4,)`` or ``(n, 4)``, ``state``."""
+        obs = np.asarray(observation, dtype=np.float32)
+        rows = obs.reshape(-1, obs.shape[-1])
+        padded = np.zeros((-(-len(rows) // PREDICT_ROWS) * PREDICT_ROWS, rows.shape[1]), dtype=np.float32)
+        padded[: len(rows)] = rows
+        starts = np.zeros(len(padded), dtype=bool)
+        if episode_start is not None:
+            starts[: len(rows)] = np.asarray(episode_start, dtype=bool).reshape(-1)
+        blocks = [slice(k, k + PREDICT_ROWS) for k in range(0, len(padded), PREDICT_ROWS)]
+        actions = [self.policy.predict(padded[b], state, starts[b], deterministic)[0] for b in blocks]
+        actions = np.concatenate(actions)[: len(rows)]
+        return (actions if obs.ndim == 2 else actions[0]), state
 
 
 def is_factory_source(source: str) -> bool:
@@ -93,7 +124,7 @@ def policy_factory(source: str):
     if source not in _POLICIES:
         from perch_gym.policies import load_policy
 
-        _POLICIES[source] = load_policy(source)
+        _POLICIES[source] = BlockPredictor(load_policy(source))
     loaded = _POLICIES[source]
     return lambda env: loaded
 
