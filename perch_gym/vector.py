@@ -44,10 +44,11 @@ _CRASHED, _PERCHED, _TRUNCATED, _ERROR = range(4)
 
 
 @jit_parallel
-def _step_all(
-    handles, layout, buffers, constants, carried, action_type, actions, plane_rots, outs, scoring, episode
-):
-    """Step every vehicle one control period: physics, task verdict, observation.
+def _step_all(  # the kernel's groups, then the task's, then the parked mask
+    handles, layout, buffers, constants, carried, action_type, actions, plane_rots, outs, scoring, episode,
+    parked,
+):  # fmt: skip
+    """Step every vehicle not ``parked`` one control period: physics, task verdict, observation.
 
     The first five are :func:`perch_gym.kernel.control_step`'s groups, one
     entry per vehicle (``layout`` shared); ``scoring`` and ``episode`` are the
@@ -62,6 +63,8 @@ def _step_all(
     rotor_states = carried[0]
     for vehicle in prange(actions.shape[0]):
         i = np.intp(vehicle)  # prange counts unsigned; lists index signed
+        if parked[i]:
+            continue
         kernel.control_step(
             (models[i], datas[i]),
             layout,
@@ -209,6 +212,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._wind_blocks = np.zeros((n, steps, 3))
         self._wind_cursors = np.zeros(n, dtype=np.intp)
         self._rows = np.arange(n)
+        self._parked = np.zeros(n, dtype=np.bool_)  # vehicles left out of the steps until the next reset()
         self._all_valid = np.ones(n, dtype=bool)  # Gymnasium's "_key" masks: every vehicle, every key
         self._all_valid.flags.writeable = False
 
@@ -246,6 +250,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
+        self._parked[:] = False
         infos = []
         for i, (env, s) in enumerate(zip(self.envs, seeds)):
             obs, info = env.reset(seed=s, options=options)
@@ -266,14 +271,25 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         if self._wind_played:
             self._advance_wind()
         flags = self._flags
-        terminated = flags[:, _CRASHED].copy()
-        truncated = flags[:, _TRUNCATED].copy()
+        terminated = flags[:, _CRASHED] & ~self._parked
+        truncated = flags[:, _TRUNCATED] & ~self._parked
         rewards = self._rewards.copy()
         info = self._infos()
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             info = self._autoreset(ended, info)
         return self._obs.copy(), rewards, terminated, truncated, info
+
+    def park(self, vehicle: int) -> None:
+        """Leave one vehicle out of the steps until the next :meth:`reset`: no physics, no end, no reset.
+
+        For a caller done with that vehicle's episodes (the benchmark, once a
+        vehicle's one episode has ended): the others step as before, while
+        its obs and info hold their last values.
+        """
+        if not 0 <= vehicle < self.num_envs:
+            raise ValueError(f"vehicle must be in [0, {self.num_envs - 1}], got {vehicle}")
+        self._parked[vehicle] = True
 
     def set_wind(self, vehicle: int, wind_world: np.ndarray) -> None:
         """Steady wind (m/s, world) on one vehicle from its next step, as ``QuadSim.set_wind``.
@@ -302,8 +318,9 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             self._outs,
             self._scoring,
             self._episode,
+            self._parked,
         )
-        self._energies += self._outs[:, kernel.OUT_ENERGY]
+        self._energies += np.where(self._parked, 0.0, self._outs[:, kernel.OUT_ENERGY])
         # Each vehicle's MjData clock, as the single env reports it (adding dt here rounds otherwise).
         self._times[:] = [env.sim.data.time for env in self.envs]
 

@@ -173,3 +173,28 @@ def test_one_incline_per_vehicle_is_the_single_env_at_that_incline():
         np.testing.assert_allclose(obs[i], single_obs, atol=1e-9)
     with pytest.raises(ValueError, match="inclines_deg must hold 2"):
         PerchVectorEnv(2, inclines_deg=[0.0])
+
+
+def test_a_parked_vehicle_stands_still_and_the_others_fly_as_before():
+    vec, alone = PerchVectorEnv(2, randomize=True), PerchVectorEnv(1, randomize=True)
+    vec.reset(seed=[7, 8])
+    alone.reset(seed=[8])
+    vec.park(0)
+    held = vec.envs[0].sim.data.qpos.copy()
+    actions = np.zeros((2, 4), dtype=np.float32)  # no thrust: the flying one falls and crashes
+    crashes = 0
+    for _ in range(300):
+        obs, _, terminated, truncated, _ = vec.step(actions)
+        single_obs, _, single_end, single_cut, _ = alone.step(actions[1:])
+        assert not (terminated[0] or truncated[0])  # a parked vehicle never ends nor resets
+        np.testing.assert_array_equal(obs[1], single_obs[0])
+        assert (terminated[1], truncated[1]) == (single_end[0], single_cut[0])
+        crashes += int(single_end[0])
+    assert crashes >= 1  # the other one crashed and was reset meanwhile
+    np.testing.assert_array_equal(vec.envs[0].sim.data.qpos, held)
+    vec.reset(seed=[7, 8])  # a reset takes the parked vehicle back
+    start = vec.envs[0].sim.data.qpos.copy()
+    vec.step(actions)
+    assert not np.array_equal(vec.envs[0].sim.data.qpos, start)
+    with pytest.raises(ValueError, match="vehicle must be in"):
+        vec.park(2)

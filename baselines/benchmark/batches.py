@@ -8,8 +8,8 @@ control step is one compiled call for all of them. An SB3 policy is
 stateless: one ``predict`` on the stacked observations of the vehicles still
 flying. A ``module:factory`` policy (the scripted pipeline) keeps per-vehicle
 state: one instance per vehicle, built from that vehicle's env. A vehicle
-whose episode ended flies on (its autoreset episode, with zero actions) but
-is no longer recorded; :func:`run_batch` hands each episode over the moment
+whose episode ended is parked (:meth:`~perch_gym.vector.PerchVectorEnv.park`:
+no more steps) while the others fly on; :func:`run_batch` hands each episode over the moment
 it ends, so a batch cut short has lost none that finished.
 
 A video episode renders a single env: it stays on the per-episode path.
@@ -192,6 +192,7 @@ def _nominal_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]
             traces[i].record(last_obs[i], rows[i])
             if ended[i]:
                 flying[i] = False
+                fleet.vec.park(i)  # its episode is over: no more steps, no autoresets
                 result = episode_metrics(traces[i], tilt)
                 if tasks[i].keep_path:
                     result["path"] = decimated_path(traces[i])
@@ -221,6 +222,7 @@ def _gust_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]:
         for i in np.flatnonzero(flying):
             if tests[i].observe(rows[i]) or ended[i]:
                 flying[i] = False
+                fleet.vec.park(i)  # its episode is over: no more steps, no autoresets
                 yield tasks[i], _with_compute_ms(tests[i].result(bool(rows[i]["crashed"]), compute[i])), None
     fleet.close()
 
@@ -253,6 +255,7 @@ def _hover_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]:
             windows[i].append(np.array(rows[i]["position"], dtype=float))
             if ended[i] or len(windows[i]) >= steps:
                 flying[i] = False
+                fleet.vec.park(i)  # its episode is over: no more steps, no autoresets
                 held = not rows[i]["crashed"]  # the env ends an episode early only by a crash
                 result = gust.gust_result(True, held, 0.0, windows[i], compute[i], envs[0].dt)
                 yield tasks[i], _with_compute_ms(result), None
