@@ -109,21 +109,25 @@ class _Pilots:
             self.each = [factory(env) for env in vec.envs]  # built before the reset, as per episode
 
     def act(self, obs: np.ndarray, flying: np.ndarray, first: bool, profile: dict[str, float]) -> tuple:
-        """Actions for every vehicle (zeros for those no longer recorded) and the s per vehicle-step."""
+        """Actions for every vehicle (zeros for the parked) and each one's ``predict`` time, s.
+
+        A shared policy's one call is shared out evenly over the vehicles it acted for.
+        """
         actions = np.zeros((len(obs), 4), dtype=np.float32)
+        walls = np.zeros(len(obs))
         rows = np.flatnonzero(flying)
         start = time.perf_counter()
         if self.shared is not None:
             starts = np.full(len(rows), first)
             batch, _ = self.shared.predict(obs[rows], None, starts, True)
             actions[rows] = np.asarray(batch, dtype=np.float32).reshape(len(rows), 4)
+            walls[rows] = (time.perf_counter() - start) / max(len(rows), 1)
         else:
             for i in rows:
-                actions[i] = gust.act(self.each[i], obs[i], first)[0]
+                actions[i], walls[i] = gust.act(self.each[i], obs[i], first)
                 _add_planning(self.each[i], profile)
-        wall = time.perf_counter() - start
-        profile["predict_s"] += wall
-        return actions, wall / max(len(rows), 1)
+        profile["predict_s"] += time.perf_counter() - start
+        return actions, walls
 
 
 def _add_planning(policy: Any, profile: dict[str, float]) -> None:
@@ -185,10 +189,10 @@ def _nominal_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]
     tilt = fleet.vec.envs[0].config.perch_tilt_deg
     flying = np.ones(len(tasks), dtype=bool)
     while flying.any():
-        actions, wall = pilots.act(obs, flying, not traces[0].compute_s, profile)
+        actions, walls = pilots.act(obs, flying, not traces[0].compute_s, profile)
         obs, ended, last_obs, rows = fleet.step(actions)
         for i in np.flatnonzero(flying):
-            traces[i].compute_s.append(wall)
+            traces[i].compute_s.append(float(walls[i]))
             traces[i].record(last_obs[i], rows[i])
             if ended[i]:
                 flying[i] = False
@@ -212,9 +216,9 @@ def _gust_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]:
     compute: list[list[float]] = [[] for _ in tasks]
     flying = np.ones(len(tasks), dtype=bool)
     while flying.any():
-        actions, wall = pilots.act(obs, flying, not compute[0], profile)
+        actions, walls = pilots.act(obs, flying, not compute[0], profile)
         for i in np.flatnonzero(flying):
-            compute[i].append(wall)
+            compute[i].append(float(walls[i]))
             wind = tests[i].wind()
             if wind is not None:
                 fleet.vec.set_wind(i, wind)
