@@ -18,7 +18,9 @@ adhesive friction change model fields (masses, inertias, friction).
 Autoreset: Gymnasium's ``SAME_STEP`` mode. When a vehicle's episode ends, the
 step returns the first observation of its next episode; the final observation
 and info are in ``info["final_obs"]`` / ``info["final_info"]`` (masks
-``info["_final_obs"]`` / ``info["_final_info"]``).
+``info["_final_obs"]`` / ``info["_final_info"]``). A caller done with a
+vehicle parks it (:meth:`PerchVectorEnv.park`): it is stepped no more, and
+neither ends nor resets, until the next ``reset()``.
 """
 
 from __future__ import annotations
