@@ -90,6 +90,9 @@ def _worker_setup(parent_pid: int, episodes: Any) -> None:
     global _EPISODES
     os.environ.setdefault("MUJOCO_GL", "egl")
     _EPISODES = episodes
+    # A worker may end with episodes unsent only when the parent stopped reading (it raised):
+    # then do not wait on the full pipe at exit. Otherwise the parent reads every episode first.
+    episodes.cancel_join_thread()
     _exit_with_parent(parent_pid)
 
 
