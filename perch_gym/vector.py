@@ -18,7 +18,9 @@ adhesive friction change model fields (masses, inertias, friction).
 Autoreset: Gymnasium's ``SAME_STEP`` mode. When a vehicle's episode ends, the
 step returns the first observation of its next episode; the final observation
 and info are in ``info["final_obs"]`` / ``info["final_info"]`` (masks
-``info["_final_obs"]`` / ``info["_final_info"]``).
+``info["_final_obs"]`` / ``info["_final_info"]``). A caller done with a
+vehicle parks it (:meth:`PerchVectorEnv.park`): it is stepped no more, and
+neither ends nor resets, until the next ``reset()``.
 """
 
 from __future__ import annotations
@@ -44,11 +46,11 @@ _CRASHED, _PERCHED, _TRUNCATED, _ERROR = range(4)
 
 
 @jit_parallel
-def _step_all(
-    handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring, episode,
+def _step_all(  # the kernel's groups, then the task's, the parked mask, then the buffers
+    handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring, episode, parked,
     xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
-):
-    """Step every vehicle one control period: physics, task verdict, observation.
+):  # fmt: skip
+    """Step every vehicle not ``parked`` one control period: physics, task verdict, observation.
 
     ``handles``, ``layout``, ``constants``, ``carried`` and ``buffers`` are
     :func:`perch_gym.kernel.control_step`'s groups, one entry per vehicle
@@ -67,6 +69,8 @@ def _step_all(
     rotor_states = carried[0]
     for vehicle in prange(actions.shape[0]):
         i = np.intp(vehicle)  # prange counts unsigned; lists index signed
+        if parked[i]:
+            continue
         kernel.control_step(
             (models[i], datas[i]),
             layout,
@@ -123,13 +127,21 @@ class PerchVectorEnv(gym.vector.VectorEnv):
     Args:
         num_envs: number of vehicles.
         num_threads: threads for the step (default: all numba threads, i.e. the cores).
+        inclines_deg: one ``incline_deg`` per vehicle (default: the shared one); the
+            board's incline changes only where it stands, not the scene or the task rules.
         **kwargs: the :class:`PerchEnv` arguments, shared by every vehicle.
 
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int, num_threads: int | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        num_threads: int | None = None,
+        inclines_deg: list[float] | None = None,
+        **kwargs: Any,
+    ) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and 1 <= num_envs <= 4096):
             raise ValueError(f"num_envs must be an integer in [1, 4096], got {num_envs!r}")
         max_threads = numba.config.NUMBA_NUM_THREADS
@@ -139,7 +151,15 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             raise ValueError("render_mode is not supported by PerchVectorEnv; render a single PerchEnv")
         self.num_envs = int(num_envs)
         self.num_threads = num_threads or max_threads
-        self.envs = [PerchEnv(**kwargs) for _ in range(self.num_envs)]
+        if inclines_deg is None:
+            self.envs = [PerchEnv(**kwargs) for _ in range(self.num_envs)]
+        elif len(inclines_deg) != self.num_envs or "incline_deg" in kwargs:
+            raise ValueError(
+                f"inclines_deg must hold {self.num_envs} inclines (one per vehicle) and replaces "
+                f"incline_deg; got {len(inclines_deg)} and incline_deg={kwargs.get('incline_deg')!r}"
+            )
+        else:
+            self.envs = [PerchEnv(incline_deg=incline, **kwargs) for incline in inclines_deg]
         first = self.envs[0]
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
@@ -198,6 +218,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._wind_blocks = np.zeros((n, steps, 3))
         self._wind_cursors = np.zeros(n, dtype=np.intp)
         self._rows = np.arange(n)
+        self._parked = np.zeros(n, dtype=np.bool_)  # vehicles left out of the steps until the next reset()
         self._all_valid = np.ones(n, dtype=bool)  # Gymnasium's "_key" masks: every vehicle, every key
         self._all_valid.flags.writeable = False
 
@@ -235,6 +256,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
+        self._parked[:] = False
         infos = []
         for i, (env, s) in enumerate(zip(self.envs, seeds)):
             obs, info = env.reset(seed=s, options=options)
@@ -255,14 +277,37 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         if self._wind_played:
             self._advance_wind()
         flags = self._flags
-        terminated = flags[:, _CRASHED].copy()
-        truncated = flags[:, _TRUNCATED].copy()
+        terminated = flags[:, _CRASHED] & ~self._parked
+        truncated = flags[:, _TRUNCATED] & ~self._parked
         rewards = self._rewards.copy()
         info = self._infos()
         ended = np.flatnonzero(terminated | truncated)
         if ended.size:
             info = self._autoreset(ended, info)
         return self._obs.copy(), rewards, terminated, truncated, info
+
+    def park(self, vehicle: int) -> None:
+        """Leave one vehicle out of the steps until the next :meth:`reset`: no physics, no end, no reset.
+
+        For a caller done with that vehicle's episodes (the benchmark, once a
+        vehicle's one episode has ended): the others step as before, while
+        its obs and info hold their last values.
+        """
+        if not 0 <= vehicle < self.num_envs:
+            raise ValueError(f"vehicle must be in [0, {self.num_envs - 1}], got {vehicle}")
+        self._parked[vehicle] = True
+
+    def set_wind(self, vehicle: int, wind_world: np.ndarray) -> None:
+        """Steady wind (m/s, world) on one vehicle from its next step, as ``QuadSim.set_wind``.
+
+        It lasts until set again or the vehicle is reset (its reset brings
+        back its env's own wind). Not with ``turbulence``, which plays its own.
+        """
+        if self._wind_played:
+            raise ValueError("set_wind: this vector env plays turbulence; make it without turbulence")
+        if not 0 <= vehicle < self.num_envs:
+            raise ValueError(f"vehicle must be in [0, {self.num_envs - 1}], got {vehicle}")
+        self._configs["wind"][vehicle] = np.asarray(wind_world, dtype=np.float64)
 
     def _compiled_step(self) -> None:
         if COMPILED:
@@ -278,10 +323,12 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             self._outs,
             self._scoring,
             self._episode,
+            self._parked,
             *self._buffers,
         )
-        self._energies += self._outs[:, kernel.OUT_ENERGY]
-        self._times += self.envs[0].dt
+        self._energies += np.where(self._parked, 0.0, self._outs[:, kernel.OUT_ENERGY])
+        # Each vehicle's MjData clock, as the single env reports it (adding dt here rounds otherwise).
+        self._times[:] = [env.sim.data.time for env in self.envs]
 
     def _advance_wind(self) -> None:
         """Every vehicle's wind over its next control step (as ``EpisodeWind.advance``)."""

@@ -156,3 +156,45 @@ def test_turbulent_wind_same_as_single_envs():
                 assert_info_equal(inf, info, i, where)
     assert resets >= n
     assert np.ptp(info["wind_m_s"][:, 0]) > 0.0  # the vehicles' winds differ
+
+
+def test_one_incline_per_vehicle_is_the_single_env_at_that_incline():
+    vec = PerchVectorEnv(2, inclines_deg=[0.0, 135.0], randomize=True)
+    singles = [gym.make("perch_gym/Perch-v0", incline_deg=a, randomize=True) for a in (0.0, 135.0)]
+    obs, info = vec.reset(seed=[4, 5])
+    np.testing.assert_allclose(info["incline_deg"], [0.0, 135.0], atol=1e-12)
+    actions = np.tile(np.array([0.45, 0.1, -0.1, 0.0], dtype=np.float32), (2, 1))
+    for _ in range(20):
+        obs, *_ = vec.step(actions)
+    for i, env in enumerate(singles):
+        env.reset(seed=4 + i)
+        for _ in range(20):
+            single_obs, *_ = env.step(actions[i])
+        np.testing.assert_allclose(obs[i], single_obs, atol=1e-9)
+    with pytest.raises(ValueError, match="inclines_deg must hold 2"):
+        PerchVectorEnv(2, inclines_deg=[0.0])
+
+
+def test_a_parked_vehicle_stands_still_and_the_others_fly_as_before():
+    vec, alone = PerchVectorEnv(2, randomize=True), PerchVectorEnv(1, randomize=True)
+    vec.reset(seed=[7, 8])
+    alone.reset(seed=[8])
+    vec.park(0)
+    held = vec.envs[0].sim.data.qpos.copy()
+    actions = np.zeros((2, 4), dtype=np.float32)  # no thrust: the flying one falls and crashes
+    crashes = 0
+    for _ in range(300):
+        obs, _, terminated, truncated, _ = vec.step(actions)
+        single_obs, _, single_end, single_cut, _ = alone.step(actions[1:])
+        assert not (terminated[0] or truncated[0])  # a parked vehicle never ends nor resets
+        np.testing.assert_array_equal(obs[1], single_obs[0])
+        assert (terminated[1], truncated[1]) == (single_end[0], single_cut[0])
+        crashes += int(single_end[0])
+    assert crashes >= 1  # the other one crashed and was reset meanwhile
+    np.testing.assert_array_equal(vec.envs[0].sim.data.qpos, held)
+    vec.reset(seed=[7, 8])  # a reset takes the parked vehicle back
+    start = vec.envs[0].sim.data.qpos.copy()
+    vec.step(actions)
+    assert not np.array_equal(vec.envs[0].sim.data.qpos, start)
+    with pytest.raises(ValueError, match="vehicle must be in"):
+        vec.park(2)

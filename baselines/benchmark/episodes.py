@@ -73,6 +73,37 @@ class EpisodeTask:
 
 
 _POLICIES: dict[str, Any] = {}  # per process: an SB3 policy is loaded once and is stateless
+PREDICT_ROWS = 64  # an SB3 policy always predicts blocks of this many observations (see BlockPredictor)
+
+
+class BlockPredictor:
+    """An SB3 policy that predicts in blocks of :data:`PREDICT_ROWS` rows, one observation or many.
+
+    torch rounds a matrix product differently for different numbers of rows
+    (one observation against a batch: actions apart by ~1e-7, which a
+    perching flight can grow into another outcome). In blocks of a fixed
+    size, padded with zeros, an observation gets the same action bit for bit
+    wherever it lies in the block and whatever the other rows hold (checked
+    for every shipped policy), so a batch of vehicles flies exactly the
+    episodes that each would fly alone.
+    """
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """SB3's ``predict`` for ``(32,)`` or ``(n, 32)``: actions ``(4,)`` or ``(n, 4)``, ``state``."""
+        obs = np.asarray(observation, dtype=np.float32)
+        rows = obs.reshape(-1, obs.shape[-1])
+        padded = np.zeros((-(-len(rows) // PREDICT_ROWS) * PREDICT_ROWS, rows.shape[1]), dtype=np.float32)
+        padded[: len(rows)] = rows
+        starts = np.zeros(len(padded), dtype=bool)
+        if episode_start is not None:
+            starts[: len(rows)] = np.asarray(episode_start, dtype=bool).reshape(-1)
+        blocks = [slice(k, k + PREDICT_ROWS) for k in range(0, len(padded), PREDICT_ROWS)]
+        actions = [self.policy.predict(padded[b], state, starts[b], deterministic)[0] for b in blocks]
+        actions = np.concatenate(actions)[: len(rows)]
+        return (actions if obs.ndim == 2 else actions[0]), state
 
 
 def is_factory_source(source: str) -> bool:
@@ -93,25 +124,26 @@ def policy_factory(source: str):
     if source not in _POLICIES:
         from perch_gym.policies import load_policy
 
-        _POLICIES[source] = load_policy(source)
+        _POLICIES[source] = BlockPredictor(load_policy(source))
     loaded = _POLICIES[source]
     return lambda env: loaded
 
 
-def _one_thread() -> None:
-    # Parallel workers each own a core: torch's own thread pool would oversubscribe it.
+def one_thread() -> None:
+    """One torch thread: parallel workers each own a core, and torch's own pool would oversubscribe it."""
     import torch
 
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
 
 
-def _perch_deadline(task: EpisodeTask) -> float:
+def perch_deadline(task: EpisodeTask) -> float:
+    """The time by which the gust test's policy must have perched, s."""
     return task.episode_seconds if task.episode_seconds is not None else gust.PERCH_DEADLINE_S
 
 
-def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool = False) -> gym.Env:
-    """The benchmark's env for ``task``: ``perch_gym/Perch-v0`` at its incline and action type."""
+def env_kwargs(task: EpisodeTask, max_episode_seconds: float | None) -> dict[str, Any]:
+    """The ``PerchEnv`` arguments of ``task``'s env (a single env's and a batch's alike)."""
     kwargs: dict[str, Any] = {
         "incline_deg": task.incline_deg,
         "randomize": task.randomize,
@@ -119,6 +151,12 @@ def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool 
     }
     if max_episode_seconds is not None:
         kwargs["max_episode_seconds"] = max_episode_seconds
+    return kwargs
+
+
+def make_env(task: EpisodeTask, max_episode_seconds: float | None, render: bool = False) -> gym.Env:
+    """The benchmark's env for ``task``: ``perch_gym/Perch-v0`` at its incline and action type."""
+    kwargs = env_kwargs(task, max_episode_seconds)
     if render:
         kwargs.update(render_mode="rgb_array", width=VIDEO_SIZE[0], height=VIDEO_SIZE[1])
     return gym.make("perch_gym/Perch-v0", **kwargs)
@@ -152,7 +190,7 @@ def _nominal_result(task: EpisodeTask) -> dict[str, Any]:
 
 
 def _gust_result(task: EpisodeTask) -> dict[str, Any]:
-    deadline = _perch_deadline(task)
+    deadline = perch_deadline(task)
     if task.kind == "gust":
         env = make_env(task, gust.gust_episode_seconds(task.gust_seconds, deadline))
         result = gust.perched_gust_test(
@@ -171,6 +209,7 @@ def _video_result(task: EpisodeTask) -> dict[str, Any]:
     import imageio.v2 as imageio
 
     env = make_env(task, task.episode_seconds, render=True)
+    env.unwrapped.renderer.shadows_and_reflections = False  # 3x faster frames: most of a --quick run
     frames: list[np.ndarray] = []
     trace = run_nominal(env, policy_factory(task.source)(env), task.seed, frames)
     env.close()
@@ -184,7 +223,7 @@ def _video_result(task: EpisodeTask) -> dict[str, Any]:
 
 def run_task(task: EpisodeTask) -> dict[str, Any]:
     """Run one task in this process and return its JSON-able result."""
-    _one_thread()
+    one_thread()
     if task.kind == "nominal":
         return _nominal_result(task)
     if task.kind in ("gust", HOVER_REFERENCE):
