@@ -103,6 +103,16 @@ def test_attitude_actions_perch_on_the_ceiling():
     assert fly(env, ScriptedPerchPolicy(env), seed=2)["is_success"]
 
 
+def test_attitude_actions_perch_on_a_45_degree_slope():
+    """The attitude action has no rate feed-forward; the plan's attitude leads by 1/k to make up for it.
+
+    Without the lead the turn lagged about 19 deg at the touch and the vehicle came to rest on its duct
+    rims: 0 of 3 perched (seeds 100-102); with it 4 of 4 (seeds 200-203).
+    """
+    env = gym.make("perch_gym/Perch-v0", incline_deg=45.0, action_type="attitude", randomize=True)
+    assert fly(env, ScriptedPerchPolicy(env), seed=100)["is_success"]
+
+
 def test_bad_use_is_a_clear_error():
     with pytest.raises(ValueError, match="action_type"):
         ScriptedPerchPolicy(gym.make("perch_gym/PerchCeiling-v0", action_type="motors"))

@@ -415,7 +415,12 @@ class ScriptedPerchPolicy:
 
     def _track(self, t: float, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray:
         ref = self.plan.sample(t)
-        ahead = self.plan.sample(t + self.config.attitude_lead_s)
+        lead = self.config.attitude_lead_s
+        if self.action_type == "attitude":
+            # The attitude action carries no rate feed-forward: the env's attitude loop
+            # (gain k) lags a turn of rate w by w/k, so its target leads by 1/k more.
+            lead += 1.0 / self.gains.attitude_gain
+        ahead = self.plan.sample(t + lead)
         back = self.rotation.T  # plan frame -> plane frame
         return self.cascade.track(
             p,
