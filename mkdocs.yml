@@ -84,6 +84,7 @@ nav:
           - 2026-12-15 Performance, slowed machine: experiments/2026-12-15-performance.md
           - 2026-12-16 Gust with turbulence: experiments/2026-12-16-gust-turbulence.md
           - 2026-12-16 Reverse curriculum from scratch: experiments/2026-12-16-reverse-curriculum.md
+          - 2026-12-16 The ground, finer stages and noise: experiments/2026-12-16-ground-reverse-curriculum.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md
