@@ -212,6 +212,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._episode += (self._obs, self._flags, self._rewards)
         self._energies = np.zeros(n)
         self._times = np.zeros(n)
+        self._timestep = float(first.model.opt.timestep)
         # The wind played per step (turbulence): each vehicle's block of values and its own cursor.
         self._wind_played = not self.envs[0]._wind.steady
         steps = self.envs[0]._wind.series.block_steps if self._wind_played else 1
@@ -327,8 +328,13 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             *self._buffers,
         )
         self._energies += np.where(self._parked, 0.0, self._outs[:, kernel.OUT_ENERGY])
-        # Each vehicle's MjData clock, as the single env reports it (adding dt here rounds otherwise).
-        self._times[:] = [env.sim.data.time for env in self.envs]
+        # Each vehicle's MjData clock, as the single env reports it: MuJoCo adds the timestep once
+        # per physics step, so the same additions here give its bits without reading 64 MjData.
+        stepped = ~self._parked
+        for _ in range(self._layout[0]):  # n_substeps
+            np.add(self._times, self._timestep, out=self._times, where=stepped)
+        for i in np.flatnonzero(self._flags[:, _ERROR]):  # a diverged step may stop early
+            self._times[i] = self.envs[i].sim.data.time
 
     def _advance_wind(self) -> None:
         """Every vehicle's wind over its next control step (as ``EpisodeWind.advance``)."""

@@ -266,21 +266,21 @@ class PerchPlanner:
         unit_t = np.ascontiguousarray(unit[:, :4].reshape(-1, 2 * self.config.s).T)
         self._penalty_tables = (step, fractions, unit_t)
         self._kernel_tables = planner_kernel.ObjectiveTables(
-            self.config.s,
-            pieces,
-            self._n_q,
-            np.ascontiguousarray(self._end, dtype=float),
-            np.ascontiguousarray(rot, dtype=float),
-            np.ascontiguousarray(self._direction, dtype=float),
-            float(GRAVITY),
-            float(self.config.time_weight),
-            *system_pattern(self.config.s, pieces),
-            np.ascontiguousarray(unit, dtype=float),
-            np.ascontiguousarray(fractions, dtype=float),
-            step,
-            np.ascontiguousarray(self._plane_normal, dtype=float),
-            self._violation_scale,
-            self._violation_offset,
+            s=self.config.s,
+            pieces=pieces,
+            n_q=self._n_q,
+            end=np.ascontiguousarray(self._end, dtype=float),
+            rotation=np.ascontiguousarray(rot, dtype=float),
+            direction=np.ascontiguousarray(self._direction, dtype=float),
+            gravity=float(GRAVITY),
+            time_weight=float(self.config.time_weight),
+            unit=np.ascontiguousarray(unit, dtype=float),
+            fractions=np.ascontiguousarray(fractions, dtype=float),
+            step=step,
+            plane_normal=np.ascontiguousarray(self._plane_normal, dtype=float),
+            violation_scale=self._violation_scale,
+            violation_offset=self._violation_offset,
+            **system_pattern(self.config.s, pieces)._asdict(),  # by name: the field order may differ
         )
 
     # ---- decision vector ----------------------------------------------------
