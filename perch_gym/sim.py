@@ -105,9 +105,6 @@ class QuadSim:
         # The model indices the kernel reads (kernel.model_layout): fixed for the scene.
         sensors = (self._range_up, self._range_down, self._contact_adr, self._force_adr)
         self.kernel_layout = kernel.model_layout(self.n_substeps, self.body_id, *sensors, self.pad_geom_ids)
-        # Built once: the model and data are never replaced, so their address and views hold.
-        self._handles = mujoco_handles(self.model, self.data)
-        self._kernel_buffers = kernel.data_buffers(self.model, self.data)
         self._nominal_mass = float(self.model.body_mass[self.body_id])  # as compiled from the MJCF
         self._nominal_inertia = self.model.body_inertia[self.body_id].copy()
         self.rotor_state = np.zeros((2, 4))  # [speed rad/s; reversal time left s]
@@ -357,10 +354,11 @@ class QuadSim:
         """
         d = self.data
         self._action[:] = action
+        # Handles and views are taken afresh each step: a copied or unpickled env has its own MjData.
         kernel.control_step(
-            self._handles,
+            mujoco_handles(self.model, d),
             self.kernel_layout,
-            self._kernel_buffers,
+            kernel.data_buffers(self.model, d),
             self.kernel_constants(),
             self.kernel_state(),
             action_type,
