@@ -61,10 +61,8 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     x, y = np.atleast_2d(np.asarray(x, dtype=float)), np.atleast_2d(np.asarray(y, dtype=float))
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"x and y must have the same tasks (columns), got {x.shape} and {y.shape}")
-    per_task = []
-    for task in range(x.shape[1]):
-        a, b = x[:, task][:, None], y[:, task][None, :]
-        per_task.append(float(np.mean((a > b) + 0.5 * (a == b))))
+    a, b = x[:, None, :], y[None, :, :]  # every (run of x, run of y) pair, per task
+    per_task = np.mean((a > b) + 0.5 * (a == b), axis=(0, 1))
     return float(np.mean(per_task))
 
 
@@ -82,14 +80,11 @@ def stratified_bootstrap_ci(
     that the interval is reproducible.
     """
     rng = np.random.default_rng(seed)
-    values = np.empty(reps)
     sets = [np.atleast_2d(np.asarray(s, dtype=float)) for s in score_sets]
-    for rep in range(reps):
-        resampled = []
-        for s in sets:
-            rows = rng.integers(0, s.shape[0], size=s.shape)  # one draw per (run, task) cell
-            resampled.append(np.take_along_axis(s, rows, axis=0))
-        values[rep] = statistic(*resampled)
+    # All replicates drawn at once, one row index per (replicate, run, task) cell; the
+    # statistic then sees one (runs, tasks) resample of every set per replicate.
+    resamples = [s[rng.integers(0, s.shape[0], size=(reps, *s.shape)), np.arange(s.shape[1])] for s in sets]
+    values = np.array([statistic(*(r[rep] for r in resamples)) for rep in range(reps)])
     tail = 100.0 * (1.0 - level) / 2.0
     low, high = np.percentile(values, [tail, 100.0 - tail])
     return float(low), float(high)

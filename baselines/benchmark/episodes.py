@@ -209,7 +209,7 @@ def _video_result(task: EpisodeTask) -> dict[str, Any]:
     import imageio.v2 as imageio
 
     env = make_env(task, task.episode_seconds, render=True)
-    env.unwrapped.renderer.shadows_and_reflections = False  # 3x faster frames: most of a --quick run
+    env.unwrapped.renderer.draft = True  # frames several times faster: they were most of a --quick run
     frames: list[np.ndarray] = []
     trace = run_nominal(env, policy_factory(task.source)(env), task.seed, frames)
     env.close()

@@ -31,8 +31,10 @@ class EpisodeRenderer:
 
     def __init__(self, sim: QuadSim, mode: str, width: int, height: int) -> None:
         self.sim, self.mode, self.width, self.height = sim, mode, width, height
-        # Off: frames about 3x faster on a CPU renderer (the benchmark's MP4s), a flatter look.
-        self.shadows_and_reflections = True
+        # Draft frames: no shadows, reflections or multisampling. On a CPU renderer
+        # (llvmpipe) a 320x240 frame takes about 9 ms instead of 60: the benchmark's MP4s.
+        # Set it before the first frame (the multisampling is fixed when the context is made).
+        self.draft = False
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
         self._warned_no_display = False
@@ -48,6 +50,8 @@ class EpisodeRenderer:
                 max(visual.offwidth, self.width),
                 max(visual.offheight, self.height),
             )
+            if self.draft:
+                self.sim.model.vis.quality.offsamples = 0
             self._renderer = mujoco.Renderer(self.sim.model, self.height, self.width)
             self._scene_option = mujoco.MjvOption()
             self._scene_option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = False  # hide the proximity rays
@@ -56,7 +60,7 @@ class EpisodeRenderer:
         else:
             self._renderer.disable_depth_rendering()
         self._renderer.update_scene(self.sim.data, camera=self.camera(), scene_option=self._scene_option)
-        if not self.shadows_and_reflections:
+        if self.draft:
             flags = self._renderer.scene.flags
             flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         return self._renderer.render().copy()
