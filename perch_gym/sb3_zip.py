@@ -23,15 +23,21 @@ from typing import Any
 
 import numpy as np
 
-ALGORITHMS = ("ppo", "sac", "td3")
+ALGORITHMS = ("ppo", "sac", "td3", "tqc")  # TQC: sb3-contrib's (the train extra installs it)
 SERIALIZED = ":serialized:"
 # Where each algorithm's MlpPolicy class lives, and a data entry only that algorithm saves.
 _POLICY_MODULE = {
     "ppo": "stable_baselines3.common.policies",
     "sac": "stable_baselines3.sac.policies",
     "td3": "stable_baselines3.td3.policies",
+    "tqc": "sb3_contrib.tqc.policies",
 }
-_OWN_ENTRY = {"ppo": "clip_range", "sac": "target_entropy", "td3": "policy_delay"}
+_OWN_ENTRY = {
+    "ppo": "clip_range",
+    "sac": "target_entropy",
+    "td3": "policy_delay",
+    "tqc": "top_quantiles_to_drop_per_net",
+}
 # Entries whose saved value only matters inside a learn() call that resets them, or that SB3 rebuilds.
 _RESET_ON_LEARN = (
     "_last_obs",
@@ -58,8 +64,23 @@ def read_data(path: Path | str) -> dict[str, Any]:
     return data
 
 
+def algorithm_class(algo: str) -> type:
+    """The class of ``algo`` (one of :data:`ALGORITHMS`): SB3's, or sb3-contrib's for TQC."""
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algo!r}")
+    if algo == "tqc":
+        try:
+            from sb3_contrib import TQC
+        except ImportError:
+            raise ValueError("TQC needs sb3-contrib: pip install 'perch_gym[train]'") from None
+        return TQC
+    import stable_baselines3 as sb3
+
+    return getattr(sb3, algo.upper())
+
+
 def algorithm_in_zip(path: Path | str, data: dict[str, Any] | None = None) -> str:
-    """``ppo``, ``sac`` or ``td3``, from the zip's own entries (its policy class's module, its settings)."""
+    """One of :data:`ALGORITHMS`, from the zip's own entries (its policy class's module, its settings)."""
     data = read_data(path) if data is None else data
     policy_class = data.get("policy_class")
     module = policy_class.get("__module__") if isinstance(policy_class, dict) else None
@@ -67,7 +88,7 @@ def algorithm_in_zip(path: Path | str, data: dict[str, Any] | None = None) -> st
         if module == _POLICY_MODULE[algo] and _OWN_ENTRY[algo] in data:
             return algo
     raise ValueError(
-        f"{path} holds no PPO, SAC or TD3 model (its policy class comes from {module!r}); "
+        f"{path} holds no PPO, SAC, TD3 or TQC model (its policy class comes from {module!r}); "
         f"perch_gym loads {', '.join(a.upper() for a in ALGORITHMS)}"
     )
 
@@ -116,7 +137,6 @@ def safe_objects(
         ValueError: naming the file and the entry that cannot be replaced.
 
     """
-    import stable_baselines3 as sb3
     from stable_baselines3.common.utils import FloatSchedule
 
     hyperparams = hyperparams or {}
@@ -126,7 +146,7 @@ def safe_objects(
         if not (isinstance(saved, dict) and SERIALIZED in saved):
             continue
         if key == "policy_class":
-            objects[key] = getattr(sb3, algo.upper()).policy_aliases["MlpPolicy"]
+            objects[key] = algorithm_class(algo).policy_aliases["MlpPolicy"]
         elif key in ("observation_space", "action_space"):
             space = observation_space if key == "observation_space" else action_space
             _check_space(path, key, saved, space)
@@ -138,12 +158,24 @@ def safe_objects(
             objects[key] = None
         elif key in ("train_freq", "action_noise", "policy_kwargs"):
             objects[key] = _from_hyperparams(path, algo, hyperparams, key)
+        elif key == "target_entropy":  # TQC keeps its "auto" target as a numpy float
+            objects[key] = _target_entropy(path, hyperparams, action_space.shape[0])
         else:
             raise ValueError(
                 f"{path}: its entry {key!r} is a pickle, which perch_gym does not run "
                 "(load it with allow_pickle=True if you made the file yourself)"
             )
     return objects
+
+
+def _target_entropy(path: Path | str, hyperparams: dict[str, Any], n_actions: int) -> float:
+    """The entropy target as SAC/TQC set it: ``-n_actions`` for "auto", else the number given."""
+    value = hyperparams.get("target_entropy", "auto")
+    if value == "auto":
+        return float(-n_actions)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    raise ValueError(f"{path}: its target_entropy is a pickle and the hyperparameters give {value!r}, not a number")
 
 
 def _from_hyperparams(path: Path | str, algo: str, hyperparams: dict[str, Any], key: str) -> Any:
@@ -176,7 +208,7 @@ def load_model(
 
     Args:
         path: an SB3 ``.zip``.
-        algorithm: the algorithm the caller expects (``ppo``, ``sac``, ``td3``); the zip must hold it.
+        algorithm: the algorithm the caller expects (one of :data:`ALGORITHMS`); the zip must hold it.
         env: SB3's ``env`` argument (to train on).
         device: torch device.
         hyperparams: the run's hyperparameters (rl-zoo3 format): the schedules' constants,
@@ -184,23 +216,21 @@ def load_model(
         allow_pickle: let SB3 unpickle the zip's entries (only for files the user made).
 
     Raises:
-        ValueError: naming the file: not an SB3 zip, not PPO/SAC/TD3, another algorithm than
+        ValueError: naming the file: not an SB3 zip, not PPO/SAC/TD3/TQC, another algorithm than
             ``algorithm``, an entry that would need unpickling, or weights that do not fit.
 
     """
-    import stable_baselines3 as sb3
-
     data = read_data(path)
     algo = algorithm_in_zip(path, data)
     if algorithm is not None and algorithm.lower() != algo:
         raise ValueError(f"{path} holds a {algo.upper()} model, not {algorithm.upper()}")
     objects = None if allow_pickle else safe_objects(path, algo, data, hyperparams)
     try:
-        return getattr(sb3, algo.upper()).load(path, env=env, device=device, custom_objects=objects)
+        return algorithm_class(algo).load(path, env=env, device=device, custom_objects=objects)
     except Exception as error:  # SB3 and torch raise many kinds for a file they cannot use
         raise ValueError(
             f"{path}: not a loadable {algo.upper()} model ({type(error).__name__}: {error})"
         ) from None
 
 
-__all__ = ["ALGORITHMS", "algorithm_in_zip", "load_model", "perch_spaces", "read_data", "safe_objects"]
+__all__ = ["ALGORITHMS", "algorithm_class", "algorithm_in_zip", "load_model", "perch_spaces", "read_data", "safe_objects"]

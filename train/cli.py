@@ -19,6 +19,7 @@ import argparse
 
 # The run itself is in training.py, what it shares with perch-gym imitate in
 # run_files.py; the names below were importable from here and still are.
+from perch_gym.sb3_zip import ALGORITHMS
 from perch_gym.train.run_files import (
     CONSTANT_FEATURE_VAR,
     HYPERPARAMS_DIR,
@@ -44,7 +45,6 @@ from perch_gym.train.training import (
     train,
 )
 
-ALGORITHMS = ("ppo", "sac", "td3")
 
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:

@@ -304,14 +304,12 @@ def _adaptable(venv: Any) -> None:
 
 def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str, Any] | None) -> Any:
     """The model: the checkpoint's, or a new one (with the warm start's weights)."""
-    import stable_baselines3 as sb3
-
-    from perch_gym.sb3_zip import load_model
+    from perch_gym.sb3_zip import algorithm_class, load_model
 
     if checkpoint is not None:
         return load_model(checkpoint / "model.zip", args.algo, env=venv, hyperparams=hyperparams)
     kwargs = algorithm_kwargs(args.algo, hyperparams, venv.action_space.shape[0])
-    algo_cls = getattr(sb3, args.algo.upper())
+    algo_cls = algorithm_class(args.algo)
     model = algo_cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", **kwargs)
     if init:
         model.set_parameters(str(init["zip"]), exact_match=True, device="cpu")  # reads weights only
