@@ -81,3 +81,17 @@ def test_workers_and_the_resource_tracker_end_with_a_killed_parent():
                 os.kill(pid, signal.SIGKILL)
         if parent.poll() is None:
             parent.kill()
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_each_compile_group_compiles_its_kernels(index):
+    # A worker's share of the first compile (baselines/benchmark/warm_up.py): group 0 is the
+    # batched step, group 1 the single env's step and the MINCO planner's objective.
+    from perch_gym import kernel, vector
+    from perch_gym.baselines.benchmark.warm_up import COMPILE_GROUPS, compile_group
+    from perch_gym.baselines.scripted import planner_kernel
+
+    compile_group(index + len(COMPILE_GROUPS))  # the index wraps around the groups
+    kernels = [vector._step_all] if index == 0 else [kernel.control_step, planner_kernel.objective]
+    for dispatcher in kernels:
+        assert dispatcher.signatures, f"{dispatcher.py_func.__name__} has no compiled signature"

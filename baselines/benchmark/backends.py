@@ -26,6 +26,7 @@ from typing import Any
 
 from perch_gym.baselines.benchmark.batches import Episode, group_batches, new_profile, run_batch
 from perch_gym.baselines.benchmark.episodes import EpisodeTask
+from perch_gym.baselines.benchmark.warm_up import compile_group
 
 BACKENDS = ("local", "ray")
 OnResult = Callable[[EpisodeTask, "dict[str, Any] | None", "str | None"], None]
@@ -86,7 +87,7 @@ def _exit_with_parent(parent_pid: int) -> None:
 _EPISODES: Any = None  # a worker's queue to the parent: one (task, result, error) per finished episode
 
 
-def _worker_setup(parent_pid: int, episodes: Any) -> None:
+def _worker_setup(parent_pid: int, episodes: Any, started: Any) -> None:
     global _EPISODES
     os.environ.setdefault("MUJOCO_GL", "egl")
     _EPISODES = episodes
@@ -94,6 +95,13 @@ def _worker_setup(parent_pid: int, episodes: Any) -> None:
     # then do not wait on the full pipe at exit. Otherwise the parent reads every episode first.
     episodes.cancel_join_thread()
     _exit_with_parent(parent_pid)
+    with started.get_lock():  # this worker's number, to pick its share of the compiling
+        index = started.value
+        started.value += 1
+    try:
+        compile_group(index)
+    except Exception:  # noqa: S110 - a batch meets the same error and reports it per episode
+        pass
 
 
 def _batch_in_worker(tasks: list[EpisodeTask]) -> dict[str, float]:
@@ -143,9 +151,10 @@ def _run_pool(batches: list[list[EpisodeTask]], on_result: OnResult, on_profile:
     # spawn, not fork: the parent may hold torch/OpenMP threads, which do not survive a fork.
     context = get_context("spawn")
     episodes = context.Queue()
+    started = context.Value("i", 0)
     waiting = {task for batch in batches for task in batch}
     with ProcessPoolExecutor(
-        workers, mp_context=context, initializer=_worker_setup, initargs=(os.getpid(), episodes)
+        workers, mp_context=context, initializer=_worker_setup, initargs=(os.getpid(), episodes, started)
     ) as pool:
         futures = {pool.submit(_batch_in_worker, batch): batch for batch in batches}
         try:
