@@ -175,7 +175,9 @@ def _target_entropy(path: Path | str, hyperparams: dict[str, Any], n_actions: in
         return float(-n_actions)
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    raise ValueError(f"{path}: its target_entropy is a pickle and the hyperparameters give {value!r}, not a number")
+    raise ValueError(
+        f"{path}: its target_entropy is a pickle and the hyperparameters give {value!r}, not a number"
+    )
 
 
 def _from_hyperparams(path: Path | str, algo: str, hyperparams: dict[str, Any], key: str) -> Any:
@@ -233,4 +235,12 @@ def load_model(
         ) from None
 
 
-__all__ = ["ALGORITHMS", "algorithm_class", "algorithm_in_zip", "load_model", "perch_spaces", "read_data", "safe_objects"]
+__all__ = [
+    "ALGORITHMS",
+    "algorithm_class",
+    "algorithm_in_zip",
+    "load_model",
+    "perch_spaces",
+    "read_data",
+    "safe_objects",
+]

@@ -176,3 +176,35 @@ def test_a_corrupt_card_or_statistics_file_is_named(tmp_path):
         ValueError, match=r"ppo_mine\.vecnormalize\.npz is not a perch_gym normalisation file"
     ):
         load_policy(zip_path)
+
+
+@pytest.mark.parametrize("use_sde", [False, True])
+def test_a_tqc_model_loads_without_pickles_and_acts_as_sb3_loads_it(tmp_path, use_sde):
+    # TQC (sb3-contrib) saves its "auto" entropy target as a pickled numpy float: the safe
+    # loader rebuilds it (-4 for the four actions) and the model must act as the pickle's does.
+    sb3_contrib = pytest.importorskip("sb3_contrib")
+    from perch_gym.sb3 import make_perch_vec_env
+    from perch_gym.sb3_zip import load_model
+
+    hyperparams = {"policy_kwargs": "dict(net_arch=[32, 32], n_critics=2, n_quantiles=5)", "use_sde": use_sde}
+    venv = make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0)
+    model = sb3_contrib.TQC(
+        "MlpPolicy",
+        venv,
+        seed=0,
+        device="cpu",
+        use_sde=use_sde,
+        policy_kwargs=dict(net_arch=[32, 32], n_critics=2, n_quantiles=5),
+    )
+    path = tmp_path / "tqc.zip"
+    model.save(path)
+    venv.close()
+    assert algorithm_in_zip(path) == "tqc"
+    safe = load_model(path, "tqc", hyperparams=hyperparams)
+    pickled = load_model(path, "tqc", allow_pickle=True)
+    assert safe.target_entropy == pytest.approx(-4.0)
+    observations = np.random.default_rng(1).uniform(-1.0, 1.0, (64, safe.observation_space.shape[0]))
+    np.testing.assert_array_equal(
+        safe.predict(observations, deterministic=True)[0],
+        pickled.predict(observations, deterministic=True)[0],
+    )

@@ -46,7 +46,6 @@ from perch_gym.train.training import (
 )
 
 
-
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
     """The arguments of ``perch-gym train`` (also ``python -m perch_gym.train``)."""
     parser = parser or argparse.ArgumentParser(prog="perch-gym train", description=__doc__.split("\n\n")[0])
