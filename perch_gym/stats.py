@@ -50,20 +50,24 @@ def iqm(scores: np.ndarray) -> float:
     return float(np.mean(flat[cut : flat.size - cut]))
 
 
-def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float | np.ndarray:
     """P(X > Y) + P(X = Y) / 2 over runs, per task, averaged over tasks (rliable's definition).
 
     Args:
-        x: scores ``(runs_x, tasks)``.
-        y: scores ``(runs_y, tasks)`` on the same tasks.
+        x: scores ``(runs_x, tasks)``, or ``(..., runs_x, tasks)`` for many score sets at once
+            (a bootstrap's replicates).
+        y: scores ``(runs_y, tasks)`` on the same tasks (same leading axes as ``x``).
+
+    Returns a float for 2-D scores, else an array over the leading axes.
 
     """
     x, y = np.atleast_2d(np.asarray(x, dtype=float)), np.atleast_2d(np.asarray(y, dtype=float))
-    if x.shape[1] != y.shape[1]:
+    if x.shape[-1] != y.shape[-1]:
         raise ValueError(f"x and y must have the same tasks (columns), got {x.shape} and {y.shape}")
-    a, b = x[:, None, :], y[None, :, :]  # every (run of x, run of y) pair, per task
-    per_task = np.mean((a > b) + 0.5 * (a == b), axis=(0, 1))
-    return float(np.mean(per_task))
+    a, b = x[..., :, None, :], y[..., None, :, :]  # every (run of x, run of y) pair, per task
+    per_task = np.mean((a > b) + 0.5 * (a == b), axis=(-3, -2))
+    value = np.mean(per_task, axis=-1)
+    return float(value) if np.ndim(value) == 0 else value
 
 
 def stratified_bootstrap_ci(
@@ -72,19 +76,25 @@ def stratified_bootstrap_ci(
     reps: int = BOOTSTRAP_REPS,
     seed: int = 0,
     level: float = 0.95,
+    vectorised: bool = False,
 ) -> tuple[float, float]:
     """Percentile interval of ``statistic(*score_sets)`` under rliable's stratified bootstrap.
 
     Each score set (``(runs, tasks)``) has its runs resampled with
     replacement within every task independently; ``seed`` fixes the draws so
-    that the interval is reproducible.
+    that the interval is reproducible. ``vectorised``: ``statistic`` takes the
+    ``(reps, runs, tasks)`` resamples at once and returns ``reps`` values (as
+    :func:`probability_of_improvement` does), the same interval in one call.
     """
     rng = np.random.default_rng(seed)
     sets = [np.atleast_2d(np.asarray(s, dtype=float)) for s in score_sets]
     # All replicates drawn at once, one row index per (replicate, run, task) cell; the
     # statistic then sees one (runs, tasks) resample of every set per replicate.
     resamples = [s[rng.integers(0, s.shape[0], size=(reps, *s.shape)), np.arange(s.shape[1])] for s in sets]
-    values = np.array([statistic(*(r[rep] for r in resamples)) for rep in range(reps)])
+    if vectorised:
+        values = np.asarray(statistic(*resamples), dtype=float)
+    else:
+        values = np.array([statistic(*(r[rep] for r in resamples)) for rep in range(reps)])
     tail = 100.0 * (1.0 - level) / 2.0
     low, high = np.percentile(values, [tail, 100.0 - tail])
     return float(low), float(high)

@@ -50,3 +50,17 @@ def test_stratified_bootstrap_is_reproducible_and_brackets_the_estimate():
     assert stratified_bootstrap_ci(iqm, constant, reps=50) == (1.0, 1.0)
     pair = stratified_bootstrap_ci(probability_of_improvement, X, Y, reps=300, seed=2)
     assert pair[0] <= 8.5 / 12 <= pair[1]
+
+
+def test_the_vectorised_bootstrap_gives_the_per_replicate_interval():
+    # Same draws, the statistic over all replicates at once or one replicate at a time.
+    rng = np.random.default_rng(4)
+    x, y = rng.integers(0, 3, (6, 4)).astype(float), rng.integers(0, 3, (5, 4)).astype(float)
+    one_by_one = stratified_bootstrap_ci(probability_of_improvement, x, y, reps=400, seed=3)
+    at_once = stratified_bootstrap_ci(probability_of_improvement, x, y, reps=400, seed=3, vectorised=True)
+    assert at_once == pytest.approx(one_by_one, abs=1e-12)
+    # With a leading axis each slice is its own pair; swapping the pair gives 1 minus it.
+    stacked = probability_of_improvement(np.stack([X[:3], Y]), np.stack([Y, X[:3]]))
+    assert stacked.shape == (2,)
+    assert stacked[0] == pytest.approx(probability_of_improvement(X[:3], Y))
+    assert stacked[0] + stacked[1] == pytest.approx(1.0)

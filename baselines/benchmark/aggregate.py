@@ -127,7 +127,9 @@ def across_inclines(episodes: list[dict], policies: list[str], inclines: list[fl
     names = list(scores)
     for i, x in enumerate(names):
         for y in names[i + 1 :]:
-            ci = stratified_bootstrap_ci(probability_of_improvement, scores[x], scores[y], seed=seed)
+            ci = stratified_bootstrap_ci(
+                probability_of_improvement, scores[x], scores[y], seed=seed, vectorised=True
+            )
             pairs.append(
                 {
                     "x": x,

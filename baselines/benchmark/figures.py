@@ -75,6 +75,9 @@ def trajectories_figure(results: dict[str, Any], episodes: list[dict], out: Path
         sharex=True,
         sharey=True,
     )
+    # The axes are shared: autoscaling each of them at every line rescales all of them
+    # (seconds on this grid), so the lines leave the limits alone and they are set once.
+    ys, zs = [0.0], [0.0]
     for i, policy in enumerate(policies):
         for j, incline in enumerate(inclines):
             ax = axes[i, j]
@@ -83,14 +86,20 @@ def trajectories_figure(results: dict[str, Any], episodes: list[dict], out: Path
                 path = (e.get("result") or {}).get("path")
                 if path:
                     colour = "tab:green" if e["result"]["success"] else "tab:red"
-                    ax.plot(path["y_m"], path["z_m"], color=colour, linewidth=1)
-                    ax.plot(path["y_m"][0], path["z_m"][0], "o", color=colour, markersize=3)
+                    fixed = {"color": colour, "scalex": False, "scaley": False}
+                    ax.plot(path["y_m"], path["z_m"], linewidth=1, **fixed)
+                    ax.plot(path["y_m"][0], path["z_m"][0], "o", markersize=3, **fixed)
+                    ys += [min(path["y_m"]), max(path["y_m"])]
+                    zs += [min(path["z_m"]), max(path["z_m"])]
             if i == 0:
                 ax.set_title(f"{incline:g} deg", fontsize=9)
             if j == 0:
                 ax.set_ylabel(f"{policy}\nz (m)", fontsize=8)
             if i == len(policies) - 1:
                 ax.set_xlabel("y (m)", fontsize=8)
+    margin = 0.05 * max(max(ys) - min(ys), max(zs) - min(zs), 0.1)
+    axes[0, 0].set_xlim(min(ys) - margin, max(ys) + margin)
+    axes[0, 0].set_ylim(min(zs) - margin, max(zs) + margin)
     fig.suptitle("plane-frame paths (green: success, red: failure)", fontsize=10)
     return _save(fig, out / "trajectories.png")
 
