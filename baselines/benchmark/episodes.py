@@ -73,7 +73,7 @@ class EpisodeTask:
 
 
 _POLICIES: dict[str, Any] = {}  # per process: an SB3 policy is loaded once and is stateless
-PREDICT_ROWS = 64  # an SB3 policy always predicts blocks of this many observations (see BlockPredictor)
+PREDICT_ROWS = 16  # an SB3 policy always predicts blocks of this many observations (see BlockPredictor)
 
 
 class BlockPredictor:
