@@ -1,9 +1,9 @@
 """Compile the numba kernels once, split over the local workers, before their batches.
 
 On a machine with no numba cache yet (a fresh clone) every worker process
-compiles each kernel it meets, about 10 s of CPU apiece: the batched step,
-the single env's step (the videos) and the MINCO planner's objective (the
-scripted pipeline). Worker ``k`` compiles group ``k`` of
+compiles each kernel it meets: the batched step (about 30 s of CPU), and
+the single env's step (the videos) with the MINCO planner's objective (the
+scripted pipeline), about 30 s together. Worker ``k`` compiles group ``k`` of
 :data:`COMPILE_GROUPS` first; numba writes each to its on-disk cache, and a
 worker that meets a kernel later loads it from there instead of compiling it
 again. With a warm cache a group takes a fraction of a second.
@@ -13,18 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from perch_gym.control import ACTION_TYPES
-
 
 def compile_batched() -> None:
-    """The batched env's step, for each action type the benchmark flies."""
+    """The batched env's step (one compile serves every action type: it is an integer argument)."""
     from perch_gym.vector import PerchVectorEnv
 
-    for action_type in ACTION_TYPES[:2]:  # rates, attitude
-        vec = PerchVectorEnv(1, num_threads=1, action_type=action_type)
-        vec.reset(seed=0)
-        vec.step(np.zeros((1, 4)))
-        vec.close()
+    vec = PerchVectorEnv(1, num_threads=1)
+    vec.reset(seed=0)
+    vec.step(np.zeros((1, 4)))
+    vec.close()
 
 
 def compile_single_and_planner() -> None:
