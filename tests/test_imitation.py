@@ -14,7 +14,9 @@ import gymnasium as gym  # noqa: E402
 import perch_gym  # noqa: E402, F401
 from perch_gym.baselines.scripted import ScriptedPerchPolicy  # noqa: E402
 from perch_gym.policies import load_policy  # noqa: E402
+from perch_gym.train.hold_labels import still_on_four_pads  # noqa: E402
 from perch_gym.train.imitation import ImitationConfig, build_parser, fit_actor, fly_episode, imitate  # noqa: E402
+from perch_gym.validation import UsageError  # noqa: E402
 
 SHORT = {"max_episode_seconds": 1.0}  # the start of the trajectory phase on the wall
 
@@ -106,6 +108,24 @@ def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
     assert action.shape == (3, 4) and np.all(np.abs(action) <= 1.0)
 
 
+def test_hindsight_hold_labels_give_one_hold_throttle_per_episode(tmp_path):
+    args = build_parser().parse_args(
+        ["--env", "perch_gym/PerchCeiling-v0", "--expert-episodes", "1", "--rounds", "0",
+         "--hold-labels", "hindsight", "--final-episodes", "1", "--out", str(tmp_path / "run")]
+    )  # fmt: skip
+    card = imitate(args)
+    assert "without timers" in card["method"]
+    with np.load(tmp_path / "run" / "data.npz") as data:
+        observations, labels = data["observations"], data["labels"]
+    still = still_on_four_pads(observations, 0.05)
+    assert still.sum() > 500  # most of a perched episode
+    held = np.unique(labels[still], axis=0)
+    assert held.shape == (1, 4) and np.all(held[0, 1:] == 0.0) and 0.0 < held[0, 0] < 0.6
+    assert not np.allclose(labels[~still], held[0])  # the flight keeps the pipeline's labels
+    with pytest.raises(UsageError, match="--dataset"):
+        imitate(build_parser().parse_args(["--dataset", "x", "--hold-labels", "hindsight", "--out", "y"]))
+
+
 def test_bad_settings_name_the_setting():
     with pytest.raises(ValueError, match="rounds"):
         ImitationConfig(rounds=-1)
@@ -113,3 +133,5 @@ def test_bad_settings_name_the_setting():
         ImitationConfig(expert_share=1.5)
     with pytest.raises(ValueError, match="perched_weight"):
         ImitationConfig(perched_weight=0.0)
+    with pytest.raises(ValueError, match="hold_labels"):
+        ImitationConfig(hold_labels="timers")

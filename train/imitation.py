@@ -40,6 +40,7 @@ import numpy as np
 from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic
 from perch_gym.envs.observation import OBS_SIZE
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
+from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, held_fraction, relabel_still
 from perch_gym.train.run_files import (
     algorithm_kwargs,
     evaluation_markdown,
@@ -64,7 +65,7 @@ STATE_FILE = "state.json"
 # The arguments --resume takes from state.json (the others, --rounds among them, stay the
 # command line's), and those of them that runs made before --perched-weight and --dataset lack.
 RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round")
-RESUMED_IF_SAVED = ("perched_weight", "dataset")
+RESUMED_IF_SAVED = ("perched_weight", "dataset", "hold_labels")
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,10 @@ class ImitationConfig:
         perched_weight: the fit's weight of states with all four pads on the
             plane, against 1 for the rest. Perched states are three quarters
             of the data, but the crashes happen in flight (the ground's flip).
+        hold_labels: ``"pipeline"``, the pipeline's own actions throughout;
+            ``"hindsight"``, still states on four pads labelled with the
+            throttle the pipeline holds at in the end on that vehicle
+            (:mod:`.hold_labels`).
 
     """
 
@@ -102,6 +107,7 @@ class ImitationConfig:
     final_epochs: int = 30
     halve_every: int = 5
     perched_weight: float = 1.0
+    hold_labels: str = "pipeline"
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -121,6 +127,8 @@ class ImitationConfig:
         check_number("expert_share", self.expert_share, 0.0, 1.0)
         check_number("learning_rate", self.learning_rate, 1e-7, 1.0)
         check_number("perched_weight", self.perched_weight, 1e-3, 1.0)
+        if self.hold_labels not in HOLD_LABELS:
+            raise ValueError(f"hold_labels must be one of {HOLD_LABELS}, got {self.hold_labels!r}")
 
 
 def fly_episode(
@@ -287,6 +295,12 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         default=ImitationConfig.perched_weight,
         help="the fit's weight of perched states (all four pads on), in [0.001, 1]; flight states weigh 1",
     )
+    parser.add_argument(
+        "--hold-labels",
+        default=ImitationConfig.hold_labels,
+        help="'pipeline' (its actions throughout) or 'hindsight': still four-pad states labelled with "
+        "the throttle the pipeline holds at in the end on that vehicle (no timers)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="runs/imitate", help="the run's folder")
     parser.add_argument("--resume", action="store_true", help="go on from the last finished round in --out")
@@ -330,6 +344,8 @@ def _restore_or_start(args: argparse.Namespace, saved: dict[str, Any] | None) ->
         restore_arguments(args, saved["args"], kept)
         args.rounds = max(int(args.rounds), 0)  # --rounds on resume sets the goal
         return None
+    if args.dataset and getattr(args, "hold_labels", "pipeline") != "pipeline":
+        raise UsageError("--hold-labels hindsight flies each seed with the pipeline: not with --dataset")
     dataset_episodes = _round_zero_from_dataset(args) if args.dataset else None
     if not args.dataset:
         args.env = args.env or DEFAULT_ENV
@@ -346,6 +362,7 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
             expert_episodes=args.expert_episodes,
             episodes_per_round=args.episodes_per_round,
             perched_weight=args.perched_weight,
+            hold_labels=getattr(args, "hold_labels", ImitationConfig.hold_labels),
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
         check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
@@ -381,7 +398,7 @@ class DaggerRun:
 
         started = time.perf_counter()
         episodes = dataset_episodes or [
-            fly_episode(self.env, self.expert, self.seeds + k) for k in range(self.config.expert_episodes)
+            self.episode(self.seeds + k) for k in range(self.config.expert_episodes)
         ]
         self.observations = np.concatenate([e["observations"] for e in episodes])
         self.labels = np.concatenate([e["labels"] for e in episodes])
@@ -418,6 +435,18 @@ class DaggerRun:
         """Wall-clock seconds of the run, round 0 and resumed parts included."""
         return self._elapsed_before + time.perf_counter() - self._clock_start
 
+    def episode(self, seed: int, learner: Any = None, expert_share: float = 1.0) -> dict[str, Any]:
+        """One labelled episode (:func:`fly_episode`), its still perched states relabelled if so set."""
+        episode = fly_episode(self.env, self.expert, seed, learner, expert_share, self.rng)
+        if self.config.hold_labels == "hindsight":
+            if learner is None:  # the pipeline flew it: its own hold
+                fraction = fraction_held(self.expert, episode["success"])
+            else:
+                fraction = held_fraction(self.env, self.expert, seed)
+            still = self.expert.config.throttle.still_speed_m_s
+            episode["labels"] = relabel_still(episode["observations"], episode["labels"], fraction, still)
+        return episode
+
     def learner(self, obs: np.ndarray) -> np.ndarray:
         """The network's deterministic action for one raw observation."""
         action, _ = self.model.predict(self.normalisation.normalize_obs(obs[None, :]), deterministic=True)
@@ -444,10 +473,7 @@ class DaggerRun:
         loss = self.fit(config.first_epochs if self.flown == 0 else config.epochs)
         share = config.expert_share if self.flown < config.mixed_rounds else 0.0
         first = self.seeds + 1000 * (self.flown + 1)
-        episodes = [
-            fly_episode(self.env, self.expert, first + k, self.learner, share, self.rng)
-            for k in range(config.episodes_per_round)
-        ]
+        episodes = [self.episode(first + k, self.learner, share) for k in range(config.episodes_per_round)]
         self.observations = np.concatenate([self.observations] + [e["observations"] for e in episodes])
         self.labels = np.concatenate([self.labels] + [e["labels"] for e in episodes])
         self.flown += 1
@@ -548,6 +574,11 @@ def _method(config: ImitationConfig, dataset: str | None) -> str:
         f" (the Minari dataset {dataset})" if dataset else ""
     )
     weighting = f", perched states weighted {config.perched_weight:g}" if config.perched_weight != 1.0 else ""
+    if config.hold_labels == "hindsight":
+        weighting += (
+            "; still states on four pads labelled with the throttle the pipeline holds at in the end "
+            "on that vehicle, without timers"
+        )
     fit = "the PPO policy's mean action fitted by least squares" + weighting
     if config.rounds == 0:
         return f"Behaviour cloning of the scripted pipeline from {first}: {fit}"

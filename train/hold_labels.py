@@ -1,0 +1,75 @@
+"""Perched labels without timers: hold where the pipeline's throttle search ends on this vehicle.
+
+The pipeline's throttle search (:mod:`perch_gym.baselines.scripted.throttle_ramp`)
+runs on timers the observation does not show: push until still for 0.2 s,
+then a ramp down from hover until the pads slip. A network fitted to those
+labels sees one perched observation (four pads, still) labelled with every
+throttle of the ramp, and learns to keep the throttle it has: the imitated
+wall networks hold at 865-889 W, above hover, where the search settles at
+369 W.
+
+With ``hindsight`` labels every state on four pads and slower than the
+search's still speed is labelled with the throttle the pipeline holds at in
+the end on that episode's vehicle (the same seed flown by the pipeline
+alone), with zero rates; below the ESC deadband, the rotors off. The label is
+then a function of the state and the vehicle, without timers. The vehicle's
+friction, mass and thrust are not in the observation, so the network learns
+the mean hold over vehicles at each incline; vehicles that need more than
+that slip, and the labels there are the pipeline's push.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from perch_gym.envs.observation import OBS_SLICES
+from perch_gym.physics.rotor import thrust_fraction
+
+HOLD_LABELS = ("pipeline", "hindsight")
+HELD_PHASES = ("hold", "rotors_off")
+
+
+def held_fraction(env: Any, expert: Any, seed: int) -> float | None:
+    """Fly the pipeline alone on ``seed``; the thrust fraction it holds at in the end, or None.
+
+    None where the episode did not end perched or the search had not
+    reached its hold (``hold`` or ``rotors_off``); 0 with the rotors off.
+    """
+    obs, _ = env.reset(seed=int(seed))
+    expert.reset()
+    while True:
+        action, _ = expert.predict(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    return fraction_held(expert, bool(info.get("is_success", False)))
+
+
+def fraction_held(expert: Any, perched: bool) -> float | None:
+    """The thrust fraction of the pipeline's hold at the end of the episode it just flew, or None."""
+    last = expert.diagnostics[-1] if expert.diagnostics else {}
+    if not perched or last.get("throttle_phase") not in HELD_PHASES:
+        return None
+    throttle = float(last["throttle"])
+    return float(thrust_fraction(throttle, expert.curve)) if throttle > 0.0 else 0.0
+
+
+def still_on_four_pads(observations: np.ndarray, still_speed_m_s: float) -> np.ndarray:
+    """Which states have all four pads on the plane and a speed below ``still_speed_m_s``."""
+    pads = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
+    speed = np.linalg.norm(observations[:, OBS_SLICES["velocity"]], axis=1)
+    return pads & (speed < still_speed_m_s)
+
+
+def relabel_still(
+    observations: np.ndarray, labels: np.ndarray, fraction: float | None, still_speed_m_s: float
+) -> np.ndarray:
+    """``labels`` with every still four-pad state labelled ``[fraction, 0, 0, 0]`` (unchanged if None)."""
+    if fraction is None:
+        return labels
+    out = np.array(labels, dtype=np.float32, copy=True)
+    still = still_on_four_pads(observations, still_speed_m_s)
+    out[still] = np.array([fraction, 0.0, 0.0, 0.0], dtype=np.float32)
+    return out
