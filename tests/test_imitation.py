@@ -109,11 +109,13 @@ def test_a_run_resumes_with_its_rounds_and_saves_a_loadable_policy(tmp_path):
 
 
 def test_hindsight_hold_labels_give_one_hold_throttle_per_episode(tmp_path):
-    args = build_parser().parse_args(
-        ["--env", "perch_gym/PerchCeiling-v0", "--expert-episodes", "1", "--rounds", "0",
-         "--hold-labels", "hindsight", "--final-episodes", "1", "--out", str(tmp_path / "run")]
-    )  # fmt: skip
-    card = imitate(args)
+    def run(out, *extra):
+        return imitate(build_parser().parse_args(
+            ["--env", "perch_gym/PerchCeiling-v0", "--expert-episodes", "1", "--rounds", "0",
+             "--hold-labels", "hindsight", "--final-episodes", "1", "--out", str(tmp_path / out), *extra]
+        ))  # fmt: skip
+
+    card = run("run")
     assert "without timers" in card["method"]
     with np.load(tmp_path / "run" / "data.npz") as data:
         observations, labels = data["observations"], data["labels"]
@@ -121,6 +123,10 @@ def test_hindsight_hold_labels_give_one_hold_throttle_per_episode(tmp_path):
     assert still.sum() > 500  # most of a perched episode
     held = np.unique(labels[still], axis=0)
     assert held.shape == (1, 4) and np.all(held[0, 1:] == 0.0) and 0.0 < held[0, 0] < 0.6
+    # With a margin, the same episode's holds are that much higher (the same seed, so the same vehicle).
+    run("margin", "--hold-margin", "0.05")
+    with np.load(tmp_path / "margin" / "data.npz") as data:
+        np.testing.assert_allclose(np.unique(data["labels"][still][:, 0]), held[0, 0] + 0.05, atol=1e-6)
     assert not np.allclose(labels[~still], held[0])  # the flight keeps the pipeline's labels
     with pytest.raises(UsageError, match="--dataset"):
         imitate(build_parser().parse_args(["--dataset", "x", "--hold-labels", "hindsight", "--out", "y"]))
@@ -135,3 +141,5 @@ def test_bad_settings_name_the_setting():
         ImitationConfig(perched_weight=0.0)
     with pytest.raises(ValueError, match="hold_labels"):
         ImitationConfig(hold_labels="timers")
+    with pytest.raises(ValueError, match="hold_margin"):
+        ImitationConfig(hold_margin=-0.1)

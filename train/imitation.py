@@ -65,7 +65,7 @@ STATE_FILE = "state.json"
 # The arguments --resume takes from state.json (the others, --rounds among them, stay the
 # command line's), and those of them that runs made before --perched-weight and --dataset lack.
 RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round")
-RESUMED_IF_SAVED = ("perched_weight", "dataset", "hold_labels")
+RESUMED_IF_SAVED = ("perched_weight", "dataset", "hold_labels", "hold_margin")
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,9 @@ class ImitationConfig:
             ``"hindsight"``, still states on four pads labelled with the
             throttle the pipeline holds at in the end on that vehicle
             (:mod:`.hold_labels`).
+        hold_margin: with ``hindsight`` labels, added to the held thrust
+            fraction where the rotors turn: the network learns the mean hold
+            over vehicles, and those that need more slip.
 
     """
 
@@ -108,6 +111,7 @@ class ImitationConfig:
     halve_every: int = 5
     perched_weight: float = 1.0
     hold_labels: str = "pipeline"
+    hold_margin: float = 0.0
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -129,6 +133,7 @@ class ImitationConfig:
         check_number("perched_weight", self.perched_weight, 1e-3, 1.0)
         if self.hold_labels not in HOLD_LABELS:
             raise ValueError(f"hold_labels must be one of {HOLD_LABELS}, got {self.hold_labels!r}")
+        check_number("hold_margin", self.hold_margin, 0.0, 0.5)
 
 
 def fly_episode(
@@ -296,6 +301,13 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         help="the fit's weight of perched states (all four pads on), in [0.001, 1]; flight states weigh 1",
     )
     parser.add_argument(
+        "--hold-margin",
+        type=float,
+        default=ImitationConfig.hold_margin,
+        help="with --hold-labels hindsight: thrust fraction added to a hold where the rotors turn, "
+        "in [0, 0.5]",
+    )
+    parser.add_argument(
         "--hold-labels",
         default=ImitationConfig.hold_labels,
         help="'pipeline' (its actions throughout) or 'hindsight': still four-pad states labelled with "
@@ -363,6 +375,7 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
             episodes_per_round=args.episodes_per_round,
             perched_weight=args.perched_weight,
             hold_labels=getattr(args, "hold_labels", ImitationConfig.hold_labels),
+            hold_margin=getattr(args, "hold_margin", ImitationConfig.hold_margin),
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
         check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
@@ -443,6 +456,8 @@ class DaggerRun:
                 fraction = fraction_held(self.expert, episode["success"])
             else:
                 fraction = held_fraction(self.env, self.expert, seed)
+            if fraction:  # a turning rotor's hold, with the margin (rotors off stay off)
+                fraction += self.config.hold_margin
             still = self.expert.config.throttle.still_speed_m_s
             episode["labels"] = relabel_still(episode["observations"], episode["labels"], fraction, still)
         return episode
@@ -578,7 +593,7 @@ def _method(config: ImitationConfig, dataset: str | None) -> str:
         weighting += (
             "; still states on four pads labelled with the throttle the pipeline holds at in the end "
             "on that vehicle, without timers"
-        )
+        ) + (f", plus {config.hold_margin:g} of thrust" if config.hold_margin else "")
     fit = "the PPO policy's mean action fitted by least squares" + weighting
     if config.rounds == 0:
         return f"Behaviour cloning of the scripted pipeline from {first}: {fit}"
