@@ -33,6 +33,15 @@ def test_only_still_states_on_four_pads_are_relabelled():
     assert relabel_still(obs, labels, None, STILL) is labels  # no hold known: the pipeline's labels
 
 
+def test_with_a_slide_gain_the_hold_rises_with_the_speed_on_four_pads():
+    obs = _observations([4, 4, 4, 3], [0.0, 0.1, 0.31, 0.1])
+    labels = np.full((4, 4), 0.9, dtype=np.float32)
+    out = relabel_still(obs, labels, 0.25, STILL, slide_gain=3.0)
+    # 0.25 + 3 per m/s x speed below 0.3 m/s; faster, or off a pad, the pipeline's label.
+    np.testing.assert_allclose(out[:2], [[0.25, 0, 0, 0], [0.55, 0, 0, 0]], atol=1e-6)
+    np.testing.assert_array_equal(out[2:], labels[2:])
+
+
 class _TimerFreeRule:
     """The labelling rule as a policy: the held fraction when still on four pads, else the pipeline."""
 

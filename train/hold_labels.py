@@ -29,6 +29,9 @@ from perch_gym.physics.rotor import thrust_fraction
 
 HOLD_LABELS = ("pipeline", "hindsight")
 HELD_PHASES = ("hold", "rotors_off")
+# With a slide gain, four-pad states slower than this get the rising hold, m/s
+# (at 3 per m/s the hold then meets the pipeline's push near this speed).
+SLIDE_SPEED_M_S = 0.3
 
 
 def held_fraction(env: Any, expert: Any, seed: int) -> float | None:
@@ -64,12 +67,28 @@ def still_on_four_pads(observations: np.ndarray, still_speed_m_s: float) -> np.n
 
 
 def relabel_still(
-    observations: np.ndarray, labels: np.ndarray, fraction: float | None, still_speed_m_s: float
+    observations: np.ndarray,
+    labels: np.ndarray,
+    fraction: float | None,
+    still_speed_m_s: float,
+    slide_gain: float = 0.0,
 ) -> np.ndarray:
-    """``labels`` with every still four-pad state labelled ``[fraction, 0, 0, 0]`` (unchanged if None)."""
+    """``labels`` with every still four-pad state labelled ``[fraction, 0, 0, 0]`` (unchanged if None).
+
+    With ``slide_gain`` > 0 the hold rises with the speed instead: every
+    four-pad state slower than :data:`SLIDE_SPEED_M_S` is labelled
+    ``fraction + slide_gain * speed`` (at most 1). A network cannot fit the
+    sharp step from the hold to the pipeline's push at ``still_speed_m_s``,
+    which a pressed vehicle's speed jitters across.
+    """
     if fraction is None:
         return labels
     out = np.array(labels, dtype=np.float32, copy=True)
-    still = still_on_four_pads(observations, still_speed_m_s)
-    out[still] = np.array([fraction, 0.0, 0.0, 0.0], dtype=np.float32)
+    if slide_gain <= 0.0:
+        out[still_on_four_pads(observations, still_speed_m_s)] = np.array([fraction, 0.0, 0.0, 0.0])
+        return out
+    sliding = still_on_four_pads(observations, SLIDE_SPEED_M_S)
+    speed = np.linalg.norm(observations[sliding][:, OBS_SLICES["velocity"]], axis=1)
+    out[sliding] = 0.0
+    out[sliding, 0] = np.minimum(fraction + slide_gain * speed, 1.0)
     return out

@@ -65,7 +65,7 @@ STATE_FILE = "state.json"
 # The arguments --resume takes from state.json (the others, --rounds among them, stay the
 # command line's), and those of them that runs made before --perched-weight and --dataset lack.
 RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round")
-RESUMED_IF_SAVED = ("perched_weight", "dataset", "hold_labels", "hold_margin")
+RESUMED_IF_SAVED = ("perched_weight", "dataset", "hold_labels", "hold_margin", "hold_slide_gain")
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,9 @@ class ImitationConfig:
         hold_margin: with ``hindsight`` labels, added to the held thrust
             fraction where the rotors turn: the network learns the mean hold
             over vehicles, and those that need more slip.
+        hold_slide_gain: with ``hindsight`` labels, > 0 labels every
+            four-pad state below 0.3 m/s with the hold plus this many times
+            the speed (per m/s) instead of a sharp step to the push.
 
     """
 
@@ -112,6 +115,7 @@ class ImitationConfig:
     perched_weight: float = 1.0
     hold_labels: str = "pipeline"
     hold_margin: float = 0.0
+    hold_slide_gain: float = 0.0
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -134,6 +138,7 @@ class ImitationConfig:
         if self.hold_labels not in HOLD_LABELS:
             raise ValueError(f"hold_labels must be one of {HOLD_LABELS}, got {self.hold_labels!r}")
         check_number("hold_margin", self.hold_margin, 0.0, 0.5)
+        check_number("hold_slide_gain", self.hold_slide_gain, 0.0, 100.0)
 
 
 def fly_episode(
@@ -308,6 +313,13 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         "in [0, 0.5]",
     )
     parser.add_argument(
+        "--hold-slide-gain",
+        type=float,
+        default=ImitationConfig.hold_slide_gain,
+        help="with --hold-labels hindsight: the hold rises by this per m/s on four pads below 0.3 m/s "
+        "(0: a step to the push at 0.05 m/s)",
+    )
+    parser.add_argument(
         "--hold-labels",
         default=ImitationConfig.hold_labels,
         help="'pipeline' (its actions throughout) or 'hindsight': still four-pad states labelled with "
@@ -376,6 +388,7 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
             perched_weight=args.perched_weight,
             hold_labels=getattr(args, "hold_labels", ImitationConfig.hold_labels),
             hold_margin=getattr(args, "hold_margin", ImitationConfig.hold_margin),
+            hold_slide_gain=getattr(args, "hold_slide_gain", ImitationConfig.hold_slide_gain),
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
         check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
@@ -459,7 +472,9 @@ class DaggerRun:
             if fraction:  # a turning rotor's hold, with the margin (rotors off stay off)
                 fraction += self.config.hold_margin
             still = self.expert.config.throttle.still_speed_m_s
-            episode["labels"] = relabel_still(episode["observations"], episode["labels"], fraction, still)
+            episode["labels"] = relabel_still(
+                episode["observations"], episode["labels"], fraction, still, self.config.hold_slide_gain
+            )
         return episode
 
     def learner(self, obs: np.ndarray) -> np.ndarray:
@@ -594,6 +609,8 @@ def _method(config: ImitationConfig, dataset: str | None) -> str:
             "; still states on four pads labelled with the throttle the pipeline holds at in the end "
             "on that vehicle, without timers"
         ) + (f", plus {config.hold_margin:g} of thrust" if config.hold_margin else "")
+        if config.hold_slide_gain:
+            weighting += f", rising by {config.hold_slide_gain:g} per m/s while the pads slide"
     fit = "the PPO policy's mean action fitted by least squares" + weighting
     if config.rounds == 0:
         return f"Behaviour cloning of the scripted pipeline from {first}: {fit}"
