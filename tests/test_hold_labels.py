@@ -9,7 +9,8 @@ import pytest
 import perch_gym  # noqa: F401
 from perch_gym.baselines.scripted import ScriptedPerchPolicy
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.train.hold_labels import held_fraction, relabel_still, still_on_four_pads
+from perch_gym.train.hold_labels import relabel_still, still_on_four_pads
+from perch_gym.train.imitation import held_fraction
 
 STILL = 0.05  # m/s, the throttle search's still speed
 

@@ -14,10 +14,14 @@ import numpy as np
 from perch_gym.envs.observation import OBS_SLICES
 
 
+def on_four_pads(observations: np.ndarray) -> np.ndarray:
+    """Which states ``(n, 32)`` have all four guard pads on the plane."""
+    return observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
+
+
 def perched_weights(observations: np.ndarray, perched_weight: float) -> np.ndarray:
     """The fit's weight of each state: ``perched_weight`` with all four pads on the plane, else 1."""
-    perched = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
-    return np.where(perched, perched_weight, 1.0).astype(np.float32)
+    return np.where(on_four_pads(observations), perched_weight, 1.0).astype(np.float32)
 
 
 def actor_parameters(policy: Any) -> list[Any]:

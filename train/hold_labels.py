@@ -11,11 +11,12 @@ wall networks hold at 865-889 W, above hover, where the search settles at
 With ``hindsight`` labels every state on four pads and slower than the
 search's still speed is labelled with the throttle the pipeline holds at in
 the end on that episode's vehicle (the same seed flown by the pipeline
-alone), with zero rates; below the ESC deadband, the rotors off. The label is
-then a function of the state and the vehicle, without timers. The vehicle's
-friction, mass and thrust are not in the observation, so the network learns
-the mean hold over vehicles at each incline; vehicles that need more than
-that slip, and the labels there are the pipeline's push.
+alone: :func:`perch_gym.train.imitation.held_fraction`), with zero rates;
+below the ESC deadband, the rotors off. The label is then a function of the
+state and the vehicle, without timers. The vehicle's friction, mass and
+thrust are not in the observation, so the network learns the mean hold over
+vehicles at each incline; vehicles that need more than that slip, and the
+labels there are the pipeline's push.
 """
 
 from __future__ import annotations
@@ -26,28 +27,13 @@ import numpy as np
 
 from perch_gym.envs.observation import OBS_SLICES
 from perch_gym.physics.rotor import thrust_fraction
+from perch_gym.train.action_loss import on_four_pads
 
 HOLD_LABELS = ("pipeline", "hindsight")
 HELD_PHASES = ("hold", "rotors_off")
 # With a slide gain, four-pad states slower than this get the rising hold, m/s
 # (at 3 per m/s the hold then meets the pipeline's push near this speed).
 SLIDE_SPEED_M_S = 0.3
-
-
-def held_fraction(env: Any, expert: Any, seed: int) -> float | None:
-    """Fly the pipeline alone on ``seed``; the thrust fraction it holds at in the end, or None.
-
-    None where the episode did not end perched or the search had not
-    reached its hold (``hold`` or ``rotors_off``); 0 with the rotors off.
-    """
-    obs, _ = env.reset(seed=int(seed))
-    expert.reset()
-    while True:
-        action, _ = expert.predict(obs)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            break
-    return fraction_held(expert, bool(info.get("is_success", False)))
 
 
 def fraction_held(expert: Any, perched: bool) -> float | None:
@@ -61,9 +47,8 @@ def fraction_held(expert: Any, perched: bool) -> float | None:
 
 def still_on_four_pads(observations: np.ndarray, still_speed_m_s: float) -> np.ndarray:
     """Which states have all four pads on the plane and a speed below ``still_speed_m_s``."""
-    pads = observations[:, OBS_SLICES["guard_contacts"]].sum(axis=1) == 4
     speed = np.linalg.norm(observations[:, OBS_SLICES["velocity"]], axis=1)
-    return pads & (speed < still_speed_m_s)
+    return on_four_pads(observations) & (speed < still_speed_m_s)
 
 
 def relabel_still(

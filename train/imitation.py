@@ -40,7 +40,7 @@ import numpy as np
 from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic
 from perch_gym.envs.observation import OBS_SIZE
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
-from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, held_fraction, relabel_still
+from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, relabel_still
 from perch_gym.train.run_files import (
     algorithm_kwargs,
     evaluation_markdown,
@@ -176,6 +176,15 @@ def fly_episode(
         "crashed": bool(info.get("crashed", False)),
         "return": episode_return,
     }
+
+
+def held_fraction(env: Any, expert: Any, seed: int) -> float | None:
+    """Fly the pipeline alone on ``seed``; the thrust fraction it holds at in the end, or None.
+
+    None where the episode did not end perched or the search had not reached
+    its hold; 0 with the rotors off (:func:`.hold_labels.fraction_held`).
+    """
+    return fraction_held(expert, fly_episode(env, expert, seed)["success"])
 
 
 def fit_actor(
@@ -368,7 +377,7 @@ def _restore_or_start(args: argparse.Namespace, saved: dict[str, Any] | None) ->
         restore_arguments(args, saved["args"], kept)
         args.rounds = max(int(args.rounds), 0)  # --rounds on resume sets the goal
         return None
-    if args.dataset and getattr(args, "hold_labels", "pipeline") != "pipeline":
+    if args.dataset and args.hold_labels != "pipeline":
         raise UsageError("--hold-labels hindsight flies each seed with the pipeline: not with --dataset")
     dataset_episodes = _round_zero_from_dataset(args) if args.dataset else None
     if not args.dataset:
@@ -386,9 +395,9 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
             expert_episodes=args.expert_episodes,
             episodes_per_round=args.episodes_per_round,
             perched_weight=args.perched_weight,
-            hold_labels=getattr(args, "hold_labels", ImitationConfig.hold_labels),
-            hold_margin=getattr(args, "hold_margin", ImitationConfig.hold_margin),
-            hold_slide_gain=getattr(args, "hold_slide_gain", ImitationConfig.hold_slide_gain),
+            hold_labels=args.hold_labels,
+            hold_margin=args.hold_margin,
+            hold_slide_gain=args.hold_slide_gain,
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
         check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
