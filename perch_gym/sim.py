@@ -27,6 +27,9 @@ SCENE_PATH = ASSETS_DIR / "scene.xml"
 BOARD = "board"  # body and geom name of the target board in scene.xml
 START_HEIGHT_M = 1.0  # m, nominal start height above the floor (where the board allows)
 MIN_START_HEIGHT_M = 0.3  # m, lowest allowed start (with its noise) above the floor
+# m, least height of the board's lowest edge above the floor: guards on a ground board
+# a few millimetres above the floor touch both, and a pad on the floor is a crash.
+BOARD_FLOOR_CLEARANCE_M = 0.01
 
 
 logger = logging.getLogger(__name__)
@@ -247,7 +250,8 @@ class QuadSim:
         """
         a = math.radians(incline_deg)
         height = (
-            max(START_HEIGHT_M + start_distance * math.cos(a), self.board_half_size_m * math.sin(a)) + 0.01
+            max(START_HEIGHT_M + start_distance * math.cos(a), self.board_half_size_m * math.sin(a))
+            + BOARD_FLOOR_CLEARANCE_M
         )
         return np.array([0.0, 0.0, height])
 

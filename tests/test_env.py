@@ -26,7 +26,7 @@ from perch_gym.envs.task import REWARD_TERMS, TaskConfig
 from perch_gym.frames import plane_rotation
 from perch_gym.hover import HoverController
 from perch_gym.params import RandomizationRanges, nominal_mass_kg
-from tests.helpers import ANY_INCLINE, CEILING, FIXED_INCLINE_IDS
+from tests.helpers import ANY_INCLINE, CEILING, FIXED_INCLINE_IDS, GROUND
 
 ENV_IDS = list(perch_gym.ENV_IDS)
 
@@ -593,6 +593,21 @@ def test_randomize(env_id, make_env):
     env.reset(seed=0)
     assert sim.mass_kg == draws[0][0]
     np.testing.assert_array_equal(sim.plane_centre - sim.nominal_plane_centre(sim.incline_deg), draws[0][2])
+
+
+def test_a_randomised_ground_board_never_lies_within_a_centimetre_of_the_floor(make_env):
+    # The nominal ground board is 1 cm up; a shift down of less than that used to pass the
+    # "board above the floor" check, and guards on it touched the floor too (a crash).
+    env = make_env(GROUND, randomize=True)
+    sim = env.unwrapped.sim
+    heights = []
+    for seed in range(300):
+        env.reset(seed=seed)
+        heights.append(sim.plane_centre[2])
+    assert min(heights) >= 0.01 - 1e-9
+    assert max(heights) > 0.2  # the shifts still spread (up to +0.3 m)
+    with pytest.raises(ValueError, match=r"board's edge 0\.005 m \(must be >= 0\.01 m\)"):
+        make_env(GROUND, plane_offset=(0.0, 0.0, -0.005))
 
 
 def test_no_randomize_keeps_nominal_vehicle_and_board(make_env):

@@ -59,8 +59,9 @@ def test_case_a_wall_perches_and_holds_by_friction():
 
 
 def test_case_a_past_the_vertical_flies_reversed_then_presses_in_with_positive_thrust():
-    # 112 deg (randomised): the reversed-thrust plan ends 3 cm short, still moving in at >= 0.4 m/s
-    # and at no more than the capped reversed thrust; the MPC then flies positive thrust.
+    # 112 deg (randomised): the reversed-thrust plan ends 3 cm short, still moving in at 0.8-1.0 m/s
+    # (the steep slopes' bounds) and at no more than the capped reversed thrust; the MPC then
+    # flies positive thrust.
     env = gym.make("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
     policy = ScriptedPerchPolicy(env)
     config = policy.config
@@ -68,14 +69,89 @@ def test_case_a_past_the_vertical_flies_reversed_then_presses_in_with_positive_t
     assert info["is_success"] and not info["crashed"]
     assert policy.trajectory_sign == -1 and policy.problem_case == "a" and policy.mpc.sign == 1
     phases = [r["phase"] for r in policy.diagnostics]
-    assert sequence(phases)[:3] == ["flip", "settle", "trajectory"]
+    assert [p for p in sequence(phases) if p != "rise"][:3] == ["flip", "settle", "trajectory"]
     end = policy.plan.sample(policy.plan.duration)
     normal = float(end.v @ (policy.rotation @ np.array([0.0, 0.0, 1.0])))
-    assert normal >= config.reversed_min_normal_speed_m_s - 1e-6
+    assert config.steep_min_normal_speed_m_s - 1e-6 <= normal <= config.steep_max_normal_speed_m_s + 1e-6
     assert abs(end.thrust) <= config.reversed_max_terminal_thrust_m_s2 + 1e-6
     # The reversed hover after the flip lasts from settle_seconds to max_settle_seconds.
     settle = policy.dt * phases.count("settle")
     assert config.settle_seconds <= settle <= config.max_settle_seconds + policy.dt
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_just_past_the_vertical_the_reversed_plan_arrives_fast_enough_to_touch(seed):
+    # At 96 deg gravity pulls a stopped vehicle toward the board at only 0.1 g while it slides
+    # down at g: plans ending at 0.4-0.6 m/s left a lagging vehicle short of the board, and
+    # it fell along it (0 of 20 perched on seeds 5000-5019). Ending at 0.8-1.0 m/s, it touches.
+    env = gym.make("perch_gym/Perch-v0", incline_deg=96.0, randomize=True)
+    policy = ScriptedPerchPolicy(env)
+    config = policy.config
+    info = fly(env, policy, seed=seed)
+    assert info["is_success"] and not info["crashed"]
+    assert policy.trajectory_sign == -1
+    end = policy.plan.sample(policy.plan.duration)
+    normal = float(end.v @ (policy.rotation @ np.array([0.0, 0.0, 1.0])))
+    assert config.steep_min_normal_speed_m_s - 1e-6 <= normal <= config.steep_max_normal_speed_m_s + 1e-6
+
+
+def test_a_start_too_low_for_the_flip_climbs_first_and_perches():
+    # Seed 9106 at 96 deg starts 0.67 m over the floor; the flip and the reversed hover lose
+    # 0.59-0.75 m, and this start reached the floor 0.67 s in before the climb. The climb's
+    # test is the height over the board's lowest edge, which the floor is never above.
+    env = gym.make("perch_gym/Perch-v0", incline_deg=96.0, randomize=True)
+    policy = ScriptedPerchPolicy(env)
+    sim = env.unwrapped.sim
+    obs, _ = env.reset(seed=9106)
+    assert sim.data.qpos[2] < 0.7
+    alpha = np.radians(96.0)
+    edge_height = sim.plane_centre[2] - sim.board_half_size_m * np.sin(alpha)  # the board's lowest edge
+    heights, phases, done = [], [], False
+    while not done:
+        action, _ = policy.predict(obs)
+        phases.append(policy.diagnostics[-1]["phase"])
+        heights.append(float(sim.data.qpos[2]))
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    assert info["is_success"] and not info["crashed"]
+    first_flip = phases.index("flip")
+    assert phases[0] == "rise" and first_flip > 0
+    assert heights[first_flip] - edge_height >= policy.config.min_flip_height_m - 0.02  # one step's climb
+    assert min(heights) > 0.1
+
+
+def test_the_brake_slows_a_fast_approach_to_the_arrival_limit_by_kinematics():
+    # 112 deg, reversed trajectory then positive MPC: the MPC cannot slow an approach, so the
+    # brake's reversed thrust T must leave a normal acceleration (pull - T) that takes the
+    # speed from v to the limit over the gap: limit^2 = v^2 + 2 (pull - T) gap.
+    env = gym.make("perch_gym/Perch-v0", incline_deg=112.0)
+    policy = ScriptedPerchPolicy(env)
+    obs, _ = env.reset(seed=0)
+    policy.predict(obs)
+    assert policy.trajectory_sign == -1 and policy.mpc_sign == 1
+    pull = 9.81 * np.cos(np.radians(180.0 - 112.0))  # gravity toward a board past the vertical
+    limit, gap = policy.config.max_arrival_speed_m_s, 0.2
+    p = np.array([0.0, 0.0, -(gap + policy.pad_height_m)])
+    thrust = policy._braking_thrust(p, np.array([0.0, -0.7, 0.85]))
+    assert thrust == pytest.approx(pull - (limit**2 - 0.85**2) / (2 * gap), rel=1e-3)
+    # Slow enough that gravity and the MPC's least push arrive under the limit: no braking.
+    near = np.array([0.0, 0.0, -(0.05 + policy.pad_height_m)])  # 5 cm to go
+    slow = np.sqrt(limit**2 - 2 * (pull + policy.config.mpc.min_thrust) * 0.05) - 0.01
+    assert policy._braking_thrust(near, np.array([0.0, 0.0, slow])) is None
+    assert policy._braking_thrust(near, np.array([0.0, 0.0, slow + 0.02])) is not None
+    assert policy._braking_thrust(p, np.array([0.0, 0.0, -0.3])) is None  # moving away
+
+
+def test_a_vehicle_behind_its_reversed_plan_brakes_and_perches_at_112_degrees():
+    # Seed 9009: the plan's end finds the vehicle 25 cm out at 0.8 m/s; pressed on by gravity and
+    # the MPC's least thrust it touched at 1.5 m/s (a crash) with the steep slopes' faster plan
+    # ends and no arrival brake.
+    env = gym.make("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
+    policy = ScriptedPerchPolicy(env)
+    info = fly(env, policy, seed=9009)
+    assert info["is_success"] and not info["crashed"]
+    brake_steps = [r for r in policy.diagnostics if r["phase"] == "brake"]
+    assert len(brake_steps) * policy.dt > policy.config.max_brake_seconds - 1e-9  # braked past the turn
 
 
 def test_case_c_ground_flips_lands_on_the_guards_and_stops_the_rotors():

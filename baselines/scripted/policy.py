@@ -8,7 +8,8 @@ like a trained model. Per episode it runs these phases:
    :data:`~perch_gym.baselines.scripted.perch_problem.REVERSED_TRAJECTORY_ABOVE_DEG`):
    a half turn about plane x toward the board into reversed-thrust hover —
    the paper's upside-down solution, which the planner's reversed-thrust
-   plan starts from;
+   plan starts from; from a start too low for the height the flip loses,
+   a ``rise`` first climbs to it;
 2. ``trajectory``: a MINCO perching trajectory
    (:mod:`perch_gym.baselines.scripted.perch_planner`), planned once from the current
    state and tracked with its feed-forward acceleration and body rates;
@@ -59,7 +60,7 @@ from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
 # at 200 the tilt to 45 deg took 2.07-2.39 s, at 800 1.67-1.91 s (the paper: < 2 s).
 PLAN_TIME_WEIGHT = 800.0
 INCLINE_DECIMALS = 4  # deg: the incline read from the observation, to 1e-4 deg
-PHASES = ("flip", "settle", "trajectory", "brake", "mpc", "throttle")
+PHASES = ("rise", "flip", "settle", "trajectory", "brake", "mpc", "throttle")
 _POS, _VEL, _ROT = OBS_SLICES["position"], OBS_SLICES["velocity"], OBS_SLICES["rotation"]
 _RATES, _PADS, _INCLINE = OBS_SLICES["body_rates"], OBS_SLICES["guard_contacts"], OBS_SLICES["incline"]
 _PLANE_Z = np.array([0.0, 0.0, 1.0])  # the perched attitude's body +z, plane frame
@@ -88,12 +89,21 @@ class ScriptedConfig:
         reversed_standoff_m, reversed_min_normal_speed_m_s: the same end point
             and a floor on the end speed toward the plane for reversed-thrust
             trajectories (above ``REVERSED_TRAJECTORY_ABOVE_DEG``). Reversed
-            thrust pushes away from the plane, so only gravity's small pull
-            (``-g cos(a)``) brings a stopped vehicle in, while its slide down the
-            slope grows at ``g sin(a)``: at 120 deg a plan that stops 15 cm
-            short arrived sliding off the board. Ending 3 cm short at
-            0.4 m/s or more makes the touch follow within about 0.1 s
-            (measured at 120 deg: 4/4 against 0/4 and 1/4 without each change).
+            thrust pushes away from the plane, so only gravity's pull
+            (``-g cos(a)``) brings a stopped vehicle in, while its slide down
+            the slope grows at ``g sin(a)``: at 120 deg a plan that stops
+            15 cm short arrived sliding off the board. Ending 3 cm short at
+            0.4 m/s or more made the touch follow within about 0.1 s at
+            120 deg (4/4 against 0/4 and 1/4 without each change).
+        steep_min_normal_speed_m_s, steep_max_normal_speed_m_s: the bounds on
+            that end speed where a positive-thrust MPC follows the reversed
+            trajectory (95-120 deg). Just past the vertical gravity's pull is
+            nearly nil (0.1 g at 96 deg), and a vehicle that braked a little
+            harder than the plan reached its end short and stopped there:
+            at 95.5-97 deg the pipeline perched 4 of 30 with 0.4-0.6 m/s,
+            30 of 30 with 0.8-1.0 m/s. Past 120 deg the reversed MPC
+            brakes, and with ``attitude`` actions the faster ends crashed
+            there (0/4 at 135, 165 and 180 deg).
         max_drop_m, reversed_max_drop_m: the trajectory stays above its
             start height less this, m (or above the end point, where that is
             lower); the second for reversed-thrust plans, which start lower
@@ -113,6 +123,13 @@ class ScriptedConfig:
             the tilt rate is below this (at most that long): a rotor reversal
             leaves no torque to stop a turn, which would carry on past the
             plane's attitude.
+        max_arrival_speed_m_s, max_arrival_brake_seconds: where the MPC flies
+            positive thrust after a reversed trajectory (95-120 deg), it cannot
+            slow the approach; the brake goes on (at most the second, s) with
+            the reversed thrust that brings the touch under the first, m/s
+            (the env's crash limit is 1.5 m/s). A vehicle that fell behind the
+            plan reached the MPC 20-30 cm out at 0.8 m/s and, pressed on by
+            gravity and the MPC's least thrust, touched at 1.5-1.7 m/s.
         settle_seconds, settle_tolerance_m, settle_speed_m_s, max_settle_seconds:
             reversed hover after the flip, before the plan starts: at least
             ``settle_seconds``, then until the vehicle is back within
@@ -123,6 +140,12 @@ class ScriptedConfig:
             (at 101-120 deg, 3 of 20 starts).
         flip_climb_m: the flip holds a point this far above where it began, m
             (it loses height while the thrust is horizontal).
+        min_flip_height_m, max_rise_seconds: before the flip the vehicle climbs
+            (for at most the second, s) until it is this high over the board's
+            lowest edge, m, which the floor is never above. The flip and the
+            reversed hover after it lose 0.59-0.75 m (120 randomised starts at
+            96-180 deg), and at 96-98 deg starts as low as 0.63 m reached the
+            floor.
         reverse_in_case_a: case (a)'s MPC flies reversed thrust (the paper);
             False flies positive thrust as in case (b) (measured worse at 90 deg).
         positive_mpc_after_reversed_trajectory: in case (a) above
@@ -157,6 +180,8 @@ class ScriptedConfig:
     terminal_normal_speed_m_s: float = 0.6
     reversed_standoff_m: float = 0.03
     reversed_min_normal_speed_m_s: float = 0.4
+    steep_min_normal_speed_m_s: float = 0.8
+    steep_max_normal_speed_m_s: float = 1.0
     attitude_lead_s: float = 0.06
     mpc: MpcConfig = field(default_factory=MpcConfig)
     throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
@@ -168,7 +193,11 @@ class ScriptedConfig:
     max_settle_seconds: float = 1.5
     brake_rate_rad_s: float = 1.0
     max_brake_seconds: float = 0.15
+    max_arrival_speed_m_s: float = 1.1
+    max_arrival_brake_seconds: float = 0.4
     flip_climb_m: float = 0.3
+    min_flip_height_m: float = 0.95
+    max_rise_seconds: float = 2.0
     reverse_in_case_a: bool = True
     positive_mpc_after_reversed_trajectory: bool = True
     level_while_pushing: bool = True
@@ -219,6 +248,7 @@ class ScriptedPerchPolicy:
         self.curve = float(params.rotor.thrust_curve)
         self.reverse_ratio = float(params.rotor.reverse_thrust_ratio)
         self.pad_height_m = float(base.sim.pad_height_m)
+        self.board_half_size_m = float(base.sim.board_half_size_m)
         self.gains = base.sim.gains
         self.diagnostics: list[dict[str, Any]] = []
         self._started = False
@@ -266,12 +296,25 @@ class ScriptedPerchPolicy:
         self._new_plan = False
         self.hold_point = np.asarray(obs[_POS], dtype=np.float64).copy()
         self._flip_axis: np.ndarray | None = None
-        self.phase = "flip" if self.trajectory_sign < 0 else "trajectory"
-        if self.phase == "trajectory":
-            self._plan(obs)
-        else:
-            self.hold_point = self.hold_point + self.config.flip_climb_m * self.up
         self._started = True
+        if self.trajectory_sign > 0:
+            self._plan(obs)
+        elif self._height_over_board_edge(self.hold_point) < self.config.min_flip_height_m:
+            self._enter("rise")
+        else:
+            self._start_flip(self.hold_point)
+
+    def _height_over_board_edge(self, p: np.ndarray) -> float:
+        """Height (m) of a plane-frame point over the board's lowest edge: at most its height over the floor.
+
+        The observation does not show the floor, but the env keeps the board above it.
+        """
+        alpha = math.radians(self.incline_deg)
+        return float(self.up @ p) + self.board_half_size_m * abs(math.sin(alpha))
+
+    def _start_flip(self, p: np.ndarray) -> None:
+        self.hold_point = np.asarray(p, dtype=np.float64) + self.config.flip_climb_m * self.up
+        self._enter("flip")
 
     def _enter(self, phase: str) -> None:
         self.phase, self.phase_start_s = phase, self.time_s
@@ -285,6 +328,7 @@ class ScriptedPerchPolicy:
         gap = self.config.reversed_standoff_m if reversed_plan else self.config.standoff_m
         drop = self.config.reversed_max_drop_m if reversed_plan else self.config.max_drop_m
         standoff = gap + self.pad_height_m
+        min_normal, max_normal = self._end_normal_speeds()
         end_height = float((self.rotation @ np.array([0.0, 0.0, -standoff]))[2])
         problem = PerchProblem(
             min_height_m=min(float(p[2]) - drop, end_height - 0.1),
@@ -295,8 +339,8 @@ class ScriptedPerchPolicy:
             clearance_m=self.pad_height_m + 0.5 * gap,
             max_terminal_slide_m_s=self._slide_bound(),
             max_terminal_thrust_m_s2=self.config.reversed_max_terminal_thrust_m_s2 if reversed_plan else None,
-            max_terminal_normal_speed_m_s=self.config.terminal_normal_speed_m_s,
-            min_terminal_normal_speed_m_s=self.config.reversed_min_normal_speed_m_s if reversed_plan else 0.0,
+            max_terminal_normal_speed_m_s=max_normal,
+            min_terminal_normal_speed_m_s=min_normal,
             limits=limits,
             mass_kg=1.0,  # unused: the thrust limit is given in m/s^2
         )
@@ -307,6 +351,15 @@ class ScriptedPerchPolicy:
         self.plan_time_s = time.perf_counter() - began
         self._new_plan = True
         self._enter("trajectory")
+
+    def _end_normal_speeds(self) -> tuple[float, float]:
+        """(floor, bound) of the plan's end speed toward the plane, m/s."""
+        config = self.config
+        if self.trajectory_sign > 0:
+            return 0.0, config.terminal_normal_speed_m_s
+        if self.mpc_sign > 0:  # a reversed trajectory, then an MPC that can only press on
+            return config.steep_min_normal_speed_m_s, config.steep_max_normal_speed_m_s
+        return config.reversed_min_normal_speed_m_s, config.terminal_normal_speed_m_s
 
     def _settled(self, p: np.ndarray, v: np.ndarray) -> bool:
         """Whether the reversed hover after the flip may give way to the plan."""
@@ -360,7 +413,11 @@ class ScriptedPerchPolicy:
         if pads_on and self.phase != "throttle":
             self._enter("throttle")
             self.throttle.reset()
-        if self.phase == "flip":
+        if self.phase == "rise":
+            action = self._rise(p, v, rot)
+            if action is None:  # high enough: the flip starts now
+                action = self._flip(p, v, rot)
+        elif self.phase == "flip":
             action = self._flip(p, v, rot)
         elif self.phase == "settle":
             action = self.cascade.track(p, v, rot, self.up, self.hold_point, sign=-1)
@@ -393,6 +450,16 @@ class ScriptedPerchPolicy:
             record["roll_command_rad"], record["pitch_command_rad"] = plane_roll_pitch(self.cascade.last_axis)
         self.diagnostics.append(record)
         return action
+
+    def _rise(self, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray | None:
+        """Climb until the flip has the height it loses; then flip (an action only while climbing)."""
+        config = self.config
+        waited = self.time_s - self.phase_start_s
+        if self._height_over_board_edge(p) >= config.min_flip_height_m or waited >= config.max_rise_seconds:
+            self._start_flip(p)
+            return None
+        margin = config.min_flip_height_m + config.settle_tolerance_m - self._height_over_board_edge(p)
+        return self.cascade.track(p, v, rot, self.up, p + margin * self.up, sign=1)
 
     def _flip(self, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Half turn to the reversed hover attitude, about plane x, toward the board."""
@@ -435,16 +502,45 @@ class ScriptedPerchPolicy:
         )
 
     def _brake(self, p, v, rot, obs, record) -> np.ndarray:
-        """Hold the plane's attitude with the trajectory's thrust until the turn has stopped; then the MPC."""
+        """Hold the plane's attitude with the trajectory's thrust until the turn has stopped; then the MPC.
+
+        Where the MPC's thrust can only press the vehicle on (a reversed
+        trajectory followed by a positive MPC), the brake also goes on while
+        the vehicle would touch too fast, and sets its reversed thrust to
+        bring the touch down to ``max_arrival_speed_m_s``.
+        """
+        config = self.config
+        if self.trajectory_sign == self.mpc_sign:
+            return self._start_mpc(p, v, rot, record)
         tilt_rate = float(np.linalg.norm(obs[_RATES][:2]))
         waited = self.time_s - self.phase_start_s
-        if self.trajectory_sign == self.mpc_sign or (
-            tilt_rate < self.config.brake_rate_rad_s or waited >= self.config.max_brake_seconds
-        ):
-            self._enter("mpc")
-            self.mpc.start()
-            return self._mpc(p, v, rot, record)
-        return self.cascade.axis_action(self.trajectory_sign * self.config.mpc.min_thrust, _PLANE_Z, rot)
+        turned = tilt_rate < config.brake_rate_rad_s or waited >= config.max_brake_seconds
+        braking = self._braking_thrust(p, v)
+        if turned and (braking is None or waited >= config.max_arrival_brake_seconds):
+            return self._start_mpc(p, v, rot, record)
+        thrust = config.mpc.min_thrust if braking is None else max(braking, config.mpc.min_thrust)
+        return self.cascade.axis_action(self.trajectory_sign * thrust, _PLANE_Z, rot)
+
+    def _braking_thrust(self, p: np.ndarray, v: np.ndarray) -> float | None:
+        """Reversed thrust (m/s^2) slowing the touch to ``max_arrival_speed_m_s``; None if slow enough.
+
+        The arrival speed is the one the MPC's least push would give: gravity's
+        pull toward the plane plus ``mpc.min_thrust``, over the gap left.
+        """
+        gap = max(-(float(p[2]) + self.pad_height_m), 1e-3)  # pads to the plane, m
+        approach = float(v[2])  # toward the plane
+        pull = -GRAVITY * float(self.up[2])  # gravity along plane +z
+        push = pull + self.mpc_sign * self.config.mpc.min_thrust
+        limit = self.config.max_arrival_speed_m_s
+        if approach <= 0.0 or approach * approach + 2.0 * push * gap <= limit * limit:
+            return None
+        allowed = (limit * limit - approach * approach) / (2.0 * gap)  # normal acceleration, toward the plane
+        return min(pull - allowed, self.config.mpc.max_thrust)
+
+    def _start_mpc(self, p, v, rot, record) -> np.ndarray:
+        self._enter("mpc")
+        self.mpc.start()
+        return self._mpc(p, v, rot, record)
 
     def _mpc(self, p: np.ndarray, v: np.ndarray, rot: np.ndarray, record: dict[str, Any]) -> np.ndarray:
         state = np.array([p[2] + self.pad_height_m, v[2], p[1], v[1], p[0], v[0]])

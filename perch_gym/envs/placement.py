@@ -13,7 +13,7 @@ import numpy as np
 
 from perch_gym.envs.task import TaskConfig
 from perch_gym.params import RandomizationRanges
-from perch_gym.sim import MIN_START_HEIGHT_M, QuadSim
+from perch_gym.sim import BOARD_FLOOR_CLEARANCE_M, MIN_START_HEIGHT_M, QuadSim
 
 START_CLEARANCE_M = 0.05  # m, least gap between the vehicle (any geom) and the board at the start
 
@@ -82,11 +82,12 @@ def check_placement(
     lowest = MIN_START_HEIGHT_M + start_noise_m(config, ranges, randomize)
     for incline in inclines_drawn(incline_range):
         start, board = sim.placement_clearances(incline, config.start_distance, plane_offset[2])
-        if start < lowest or board < 0.0:
+        if start < lowest or board < BOARD_FLOOR_CLEARANCE_M - 1e-9:
             raise ValueError(
                 f"start_distance={config.start_distance} with "
-                f"plane_offset={tuple(plane_offset)} "
+                f"plane_offset={tuple(float(x) for x in plane_offset)} "
                 f"at incline_deg={incline:.1f} puts the start {start:.2f} m (must be >= {lowest:.2f} m "
-                f"with its noise) or the board's edge {board:.2f} m (must be >= 0) above the floor; "
+                f"with its noise) or the board's edge {board:.3f} m "
+                f"(must be >= {BOARD_FLOOR_CLEARANCE_M} m) above the floor; "
                 "raise plane_offset[2] or shorten start_distance"
             )

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from perch_gym.params import RandomizationRanges, VehicleParams
-from perch_gym.sim import QuadSim
+from perch_gym.sim import BOARD_FLOOR_CLEARANCE_M, QuadSim
 
 
 def randomize_vehicle(
@@ -55,13 +55,14 @@ def randomize_plane(
 ) -> tuple[float, np.ndarray]:
     """Draw the board's yaw (deg) and a shift of ``offset`` (m); return (yaw, offset).
 
-    A shift that would put the start below ``lowest_start_m`` or the board
-    under the floor is turned upward: raising the board is always safe (the
-    env checks the unshifted placement at construction).
+    A shift that would put the start below ``lowest_start_m`` or the board's
+    lowest edge within ``BOARD_FLOOR_CLEARANCE_M`` of the floor is turned
+    upward: raising the board is always safe (the env checks the unshifted
+    placement at construction).
     """
     yaw = float(rng.uniform(*ranges.plane_yaw_deg))
     shift = rng.uniform(-1.0, 1.0, 3) * ranges.plane_offset_m
     start, board = sim.placement_clearances(incline_deg, start_distance, offset[2] + shift[2])
-    if start < lowest_start_m or board < 0.0:
+    if start < lowest_start_m or board < BOARD_FLOOR_CLEARANCE_M - 1e-9:
         shift[2] = abs(shift[2])
     return yaw, offset + shift
