@@ -88,6 +88,7 @@ nav:
           - 2026-12-17 The ground with an entropy bonus, TQC: experiments/2026-12-17-ground-entropy-and-tqc.md
           - 2026-12-17 Hold labels and a generalist: experiments/2026-12-17-hold-labels-and-generalist.md
           - 2026-12-18 The pipeline past the vertical: experiments/2026-12-18-pipeline-past-the-vertical.md
+          - 2026-12-18 Why the generalist crashes: experiments/2026-12-18-generalist-memory.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md
