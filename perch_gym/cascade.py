@@ -11,7 +11,8 @@ Plane frame throughout (the observation's frame). A wanted specific force
    now) as the collective, and the attitude as body rates (``rates`` action,
    reduced-attitude law of :func:`perch_gym.control.rates_from_attitude`, plus
    any feed-forward rates) or as plane-relative roll and pitch (``attitude``
-   action, paper eq. 2).
+   action, paper eq. 2): the target at which the env's attitude loop turns
+   at those same rates.
 
 The collective is a thrust fraction; ``hover_fraction`` is the fraction that
 holds 1 g on this vehicle, read by the policies from the rotor speeds of the
@@ -127,24 +128,40 @@ class CascadeController:
         yaw_rate = yaw_gain * float(bx[2] * bz[1] - bx[1] * bz[2])
         action = np.empty(4)
         action[0] = self.collective(thrust)
+        rates = np.empty(3)
+        rates_from_attitude(
+            np.ascontiguousarray(rotation).reshape(9),
+            np.asarray(axis, dtype=np.float64),
+            yaw_rate,
+            self.gains.attitude_gain,
+            rates,
+        )
+        if rates_feedforward is not None:
+            rates[:2] += rates_feedforward[:2]
         if self.action_type == "rates":
-            rates = np.empty(3)
-            rates_from_attitude(
-                np.ascontiguousarray(rotation).reshape(9),
-                np.asarray(axis, dtype=np.float64),
-                yaw_rate,
-                self.gains.attitude_gain,
-                rates,
-            )
-            if rates_feedforward is not None:
-                rates[:2] += rates_feedforward[:2]
             action[1:] = rates / self._max_rates
         else:
-            roll, pitch = plane_roll_pitch(axis)
+            roll, pitch = plane_roll_pitch(self._attitude_target(rates, rotation))
             action[1] = roll / self.gains.max_roll_rad
             action[2] = pitch / self.gains.max_pitch_rad
             action[3] = yaw_rate / self.gains.max_rate_rad_s[2]
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def _attitude_target(self, rates: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """Body +z target (plane frame) at which the env's attitude loop turns at ``rates``' tilt rates.
+
+        That loop turns body +z toward its target at ``attitude_gain`` times the
+        angle between them, so a target that angle ahead along the wanted turn
+        gives the turn (with its feed-forward) at once, where the wanted axis
+        itself would lag a turn of rate w by w / gain.
+        """
+        body_z = rotation[:, 2]
+        turn = rotation @ np.array([rates[0], rates[1], 0.0])  # plane frame, normal to body +z
+        speed = float(np.linalg.norm(turn))
+        if speed < 1e-12:
+            return body_z
+        angle = min(speed / self.gains.attitude_gain, math.pi - 1e-3)
+        return body_z * math.cos(angle) + np.cross(turn / speed, body_z) * math.sin(angle)
 
     def track(
         self,

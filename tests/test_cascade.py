@@ -66,6 +66,34 @@ def test_attitude_action_inverts_the_plane_thrust_axis():
         assert action[2] * cascade.gains.max_pitch_rad == pytest.approx(pitch, abs=1e-6)
 
 
+def test_the_attitude_action_turns_the_env_loop_at_the_rates_actions_rates():
+    # The env's attitude loop turns body +z at attitude_gain x (angle to its target): the attitude
+    # action's target must give the tilt rates that the rates action commands, feed-forward included.
+    rates_cascade = CascadeController(0.4, action_type="rates")
+    attitude_cascade = CascadeController(0.4, action_type="attitude")
+    gains = attitude_cascade.gains
+    max_tilt_rates = np.asarray(gains.max_rate_rad_s[:2])
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(20):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        rotation = q * np.sign(np.linalg.det(q))  # plane-from-body, a proper rotation
+        axis = rotation[:, 2] + rng.normal(scale=0.3, size=3)  # within the rates' range of body +z
+        axis /= np.linalg.norm(axis)
+        feedforward = rng.uniform(-1.5, 1.5, 3)
+        wanted = rates_cascade.axis_action(GRAVITY, axis, rotation, feedforward)[1:3] * max_tilt_rates
+        action = attitude_cascade.axis_action(GRAVITY, axis, rotation, feedforward)
+        target = np.empty(3)
+        roll, pitch = action[1] * gains.max_roll_rad, action[2] * gains.max_pitch_rad
+        control.plane_thrust_axis(roll, pitch, np.eye(3), target)
+        flown = np.empty(3)
+        control.rates_from_attitude(rotation.reshape(9), target, 0.0, gains.attitude_gain, flown)
+        if np.all(np.abs(wanted) < max_tilt_rates - 1e-6):  # the rates action is not clipped
+            np.testing.assert_allclose(flown[:2], wanted, atol=1e-6)
+            checked += 1
+    assert checked >= 10
+
+
 def test_hover_fraction_read_from_the_start_hover_matches_the_vehicle():
     for vehicle in (None, {"mass_kg": 1.27}):
         env = gym.make("perch_gym/PerchCeiling-v0", vehicle=vehicle)

@@ -180,13 +180,22 @@ def test_attitude_actions_perch_on_the_ceiling():
 
 
 def test_attitude_actions_perch_on_a_45_degree_slope():
-    """The attitude action has no rate feed-forward; the plan's attitude leads by 1/k to make up for it.
+    """The attitude action's target is set ahead so that the env's attitude loop turns at the plan's rates.
 
-    Without the lead the turn lagged about 19 deg at the touch and the vehicle came to rest on its duct
-    rims: 0 of 3 perched (seeds 100-102); with it 4 of 4 (seeds 200-203).
+    Aimed at the plan's axis itself, the turn lagged about 19 deg at the touch and the vehicle came
+    to rest on its duct rims: 0 of 3 perched (seeds 100-102).
     """
     env = gym.make("perch_gym/Perch-v0", incline_deg=45.0, action_type="attitude", randomize=True)
     assert fly(env, ScriptedPerchPolicy(env), seed=100)["is_success"]
+
+
+@pytest.mark.parametrize("seed", [9200, 9201])
+def test_attitude_actions_perch_on_the_wall(seed):
+    # With the target on the plan's axis plus a 1/k lead, the wall's last turn lagged 56 deg at the
+    # plan's end and every episode crashed (0 of 4, seeds 9200-9203).
+    env = gym.make("perch_gym/Perch-v0", incline_deg=90.0, action_type="attitude", randomize=True)
+    info = fly(env, ScriptedPerchPolicy(env), seed=seed)
+    assert info["is_success"] and not info["crashed"]
 
 
 def test_bad_use_is_a_clear_error():

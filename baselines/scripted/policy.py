@@ -102,8 +102,9 @@ class ScriptedConfig:
             harder than the plan reached its end short and stopped there:
             at 95.5-97 deg the pipeline perched 4 of 30 with 0.4-0.6 m/s,
             30 of 30 with 0.8-1.0 m/s. Past 120 deg the reversed MPC
-            brakes, and with ``attitude`` actions the faster ends crashed
-            there (0/4 at 135, 165 and 180 deg).
+            brakes, and with ``attitude`` actions (aimed at the plan's axis,
+            as they were then) the faster ends crashed there (0/4 at 135,
+            165 and 180 deg).
         max_drop_m, reversed_max_drop_m: the trajectory stays above its
             start height less this, m (or above the end point, where that is
             lower); the second for reversed-thrust plans, which start lower
@@ -482,12 +483,7 @@ class ScriptedPerchPolicy:
 
     def _track(self, t: float, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray:
         ref = self.plan.sample(t)
-        lead = self.config.attitude_lead_s
-        if self.action_type == "attitude":
-            # The attitude action carries no rate feed-forward: the env's attitude loop
-            # (gain k) lags a turn of rate w by w/k, so its target leads by 1/k more.
-            lead += 1.0 / self.gains.attitude_gain
-        ahead = self.plan.sample(t + lead)
+        ahead = self.plan.sample(t + self.config.attitude_lead_s)
         back = self.rotation.T  # plan frame -> plane frame
         return self.cascade.track(
             p,
