@@ -610,6 +610,19 @@ def test_a_randomised_ground_board_never_lies_within_a_centimetre_of_the_floor(m
         make_env(GROUND, plane_offset=(0.0, 0.0, -0.005))
 
 
+def test_a_yaw_that_randomize_redraws_is_not_dropped_silently(make_env):
+    with pytest.warns(UserWarning, match=r"plane_yaw_deg=37\.0 is not used with randomize=True"):
+        env = make_env(CEILING, randomize=True, plane_yaw_deg=37.0)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    yaw = math.degrees(math.atan2(sim.plane_rot[1, 0], sim.plane_rot[0, 0]))
+    assert yaw != pytest.approx(37.0, abs=1e-6)  # drawn, as the warning says
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        make_env(CEILING, plane_yaw_deg=37.0)  # without randomize the yaw is used: no warning
+        make_env(CEILING, randomize=True)
+
+
 def test_no_randomize_keeps_nominal_vehicle_and_board(make_env):
     env = make_env(CEILING)
     sim = env.unwrapped.sim

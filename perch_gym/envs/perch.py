@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -69,7 +70,7 @@ class PerchEnv(gym.Env):
     | Parameter | Type | Default | Description |
     |---|---|---|---|
     | `incline_deg` | float, tuple | `(0.0, 180.0)` | deg: 0 ceiling .. 180 ground; range: drawn per reset |
-    | `plane_yaw_deg` | float | `0.0` | board yaw about world z, deg, in [-360, 360] |
+    | `plane_yaw_deg` | float | `0.0` | board yaw about world z, deg, in [-360, 360]; `randomize` draws it |
     | `plane_offset` | 3 floats | `(0.0, 0.0, 0.0)` | board shift from its nominal, m, each in [-2, 2] |
     | `action_type` | str | `"rates"` | `"rates"`, `"attitude"` or `"motors"` (see Action Space) |
     | `ceiling_effect` | bool | `True` | ceiling effect on the rotors' inflow side |
@@ -131,6 +132,14 @@ class PerchEnv(gym.Env):
         wind_speed = check_number("wind_speed", wind_speed, 0.0, 20.0)
         wind_dir_deg = check_number("wind_dir_deg", wind_dir_deg, -360.0, 360.0)
         self.randomize = check_bool("randomize", randomize)
+        if self.randomize and self.plane_yaw_deg != 0.0:
+            warnings.warn(
+                f"plane_yaw_deg={self.plane_yaw_deg} is not used with randomize=True: the board's yaw is "
+                "drawn at each reset (RandomizationRanges.plane_yaw_deg); plane_offset is added to the drawn "
+                "shift",
+                UserWarning,
+                stacklevel=2,
+            )
         ceiling_effect = check_bool("ceiling_effect", ceiling_effect)
         ground_effect = check_bool("ground_effect", ground_effect)
         if vehicle is not None and not isinstance(vehicle, dict):
