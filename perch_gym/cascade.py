@@ -28,6 +28,7 @@ import numpy as np
 
 from perch_gym.control import ControllerGains, choose_thrust_attitude, rates_from_attitude
 from perch_gym.envs.observation import OBS_SLICES
+from perch_gym.frames import rotate_about
 from perch_gym.params import GRAVITY
 
 CASCADE_ACTION_TYPES = ("rates", "attitude")
@@ -161,7 +162,7 @@ class CascadeController:
         if speed < 1e-12:
             return body_z
         angle = min(speed / self.gains.attitude_gain, math.pi - 1e-3)
-        return body_z * math.cos(angle) + np.cross(turn / speed, body_z) * math.sin(angle)
+        return rotate_about(body_z, turn / speed, angle)
 
     def track(
         self,

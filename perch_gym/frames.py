@@ -1,4 +1,7 @@
-"""The plane frame (docs/environments.md, "Frames"): its rotation, world up in it, its quaternion."""
+"""The plane frame (docs/environments.md, "Frames"): its rotation, world up in it, its quaternion.
+
+And :func:`rotate_about`, a vector turned about an axis (the pipeline's flip, the attitude action).
+"""
 
 from __future__ import annotations
 
@@ -41,3 +44,9 @@ def plane_quaternion(plane_rot: np.ndarray) -> np.ndarray:
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(plane_rot, dtype=np.float64).reshape(9))
     return quat
+
+
+def rotate_about(vector: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues: ``vector`` turned by ``angle`` (rad) about the unit ``axis``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return vector * c + np.cross(axis, vector) * s + axis * float(axis @ vector) * (1.0 - c)

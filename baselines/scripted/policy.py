@@ -52,7 +52,7 @@ from perch_gym.baselines.scripted.perch_problem import (
 from perch_gym.baselines.scripted.throttle_ramp import ThrottleConfig, ThrottleController
 from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.frames import plane_rotation, up_in_plane_from
+from perch_gym.frames import plane_rotation, rotate_about, up_in_plane_from
 from perch_gym.params import GRAVITY
 from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
 
@@ -204,12 +204,6 @@ class ScriptedConfig:
     level_while_pushing: bool = True
     position_gain: float = 4.0
     velocity_gain: float = 3.0
-
-
-def _rotate(vector: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues: ``vector`` turned by ``angle`` about the unit ``axis``."""
-    c, s = math.cos(angle), math.sin(angle)
-    return vector * c + np.cross(axis, vector) * s + axis * float(axis @ vector) * (1.0 - c)
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
@@ -456,10 +450,11 @@ class ScriptedPerchPolicy:
         """Climb until the flip has the height it loses; then flip (an action only while climbing)."""
         config = self.config
         waited = self.time_s - self.phase_start_s
-        if self._height_over_board_edge(p) >= config.min_flip_height_m or waited >= config.max_rise_seconds:
+        height = self._height_over_board_edge(p)
+        if height >= config.min_flip_height_m or waited >= config.max_rise_seconds:
             self._start_flip(p)
             return None
-        margin = config.min_flip_height_m + config.settle_tolerance_m - self._height_over_board_edge(p)
+        margin = config.min_flip_height_m + config.settle_tolerance_m - height
         return self.cascade.track(p, v, rot, self.up, p + margin * self.up, sign=1)
 
     def _flip(self, p: np.ndarray, v: np.ndarray, rot: np.ndarray) -> np.ndarray:
@@ -476,7 +471,9 @@ class ScriptedPerchPolicy:
             self._enter("settle")
             return self.cascade.track(p, v, rot, self.up, self.hold_point, sign=-1)
         lead = min(self.config.flip_lead_rad, remaining)
-        axis_des = _rotate(body_z, self._flip_axis, lead) if remaining > self.config.flip_lead_rad else target
+        axis_des = target
+        if remaining > self.config.flip_lead_rad:
+            axis_des = rotate_about(body_z, self._flip_axis, lead)
         accel = self.cascade.kp * (self.hold_point - p) - self.cascade.kd * v
         thrust = float((accel + GRAVITY * self.up) @ body_z)  # signed: the part the rotors can give now
         return self.cascade.axis_action(thrust, axis_des, rot)
