@@ -43,18 +43,23 @@ def test_the_table_quotes_the_paper_beside_the_simulated_figures():
         ["perch at 180 deg", "rotors off, ~0 W", "held at T = 0.12, 30 W"],
         ["throttle search at 0 deg: T_min, T_perch", "0.29, 0.34", "0.291, 0.341"],
         ["tilt to the target angle", "< 2 s", "1.90 s at most"],
-        ["gust 5 m/s for 5 s: RMSE hovering, perched", "60 mm, 3 mm", "60 mm, 2 mm"],
+        ["gust 5 m/s steady for 5 s: RMSE hovering, perched", "60 mm, 3 mm", "60 mm, 2 mm"],
     ]
 
 
 @pytest.mark.parametrize(
-    ("gust_seconds", "turbulence", "named"),
-    [(0.5, None, "--gust-seconds"), (5.0, (2.0, 3.0), "--gust-turbulence INTENSITY"),
-     (5.0, (0.2, math.inf), "--gust-turbulence LENGTH_M")],
+    ("gust_seconds", "turbulence", "steady", "named"),
+    [(0.5, None, False, "--gust-seconds"), (5.0, (2.0, 3.0), False, "--gust-turbulence INTENSITY"),
+     (5.0, (0.2, math.inf), False, "--gust-turbulence LENGTH_M"),
+     (5.0, (0.2, 3.0), True, "--steady-gust and --gust-turbulence")],
 )  # fmt: skip
-def test_bad_options_are_refused_before_any_work(tmp_path, gust_seconds, turbulence, named):
+def test_bad_options_are_refused_before_any_work(tmp_path, gust_seconds, turbulence, steady, named):
     args = argparse.Namespace(
-        out=str(tmp_path / "out"), seed=0, gust_seconds=gust_seconds, gust_turbulence=turbulence
+        out=str(tmp_path / "out"),
+        seed=0,
+        gust_seconds=gust_seconds,
+        gust_turbulence=turbulence,
+        steady_gust=steady,
     )
     with pytest.raises(ValueError, match=named):
         reproduce.main(args)

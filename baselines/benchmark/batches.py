@@ -232,17 +232,12 @@ def _gust_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]:
 
 
 def _hover_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]:
-    from perch_gym.hover import HoverController
-
     seconds = tasks[0].gust_seconds
     fleet = _Fleet(tasks, seconds + 0.5, profile)
     obs, info = fleet.reset()
     envs = fleet.vec.envs
-    controllers = [
-        HoverController(env.sim.mass_kg, env.sim.params.rotor.max_thrust_n, np.array(info["position"][i]))
-        for i, env in enumerate(envs)
-    ]
-    winds = [gust.gust_winds(env, gust.GUST_SPEED_M_S, None) for env in envs]
+    controllers = [gust.hover_reference(env, np.array(info["position"][i])) for i, env in enumerate(envs)]
+    winds = [gust.gust_winds(env, gust.GUST_SPEED_M_S, gust.FAN_TURBULENCE) for env in envs]
     windows: list[list[np.ndarray]] = [[] for _ in tasks]
     compute: list[list[float]] = [[] for _ in tasks]
     steps = round(seconds / envs[0].dt)

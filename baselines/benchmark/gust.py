@@ -2,19 +2,23 @@
 
 The paper (Sec. V) puts a fan 1 m from the vehicle and turns it on for 25 s,
 once while the vehicle hovers and once while it is perched: hovering RMSE
-0.06 m, perched 0.003 m. Here the wind is the simulator's uniform wind
-(``QuadSim.set_wind``), horizontal and along the plane's x axis — the one
+0.06 m, perched 0.003 m. Here the wind is along the plane's x axis — the one
 horizontal direction that lies in the plane at every incline — so that it
 shears the perched vehicle along the surface, as a fan beside the board
 would, and pushes the hovering one sideways. The RMSE is that of the
 plane-frame position about its mean over the window
 (:func:`perch_gym.baselines.benchmark.metrics.position_rmse_m`).
 
-With ``turbulence`` (a :class:`~perch_gym.params.TurbulenceParams`) the gust
-is that wind plus Dryden turbulence about it, one value per control step
+The gust is the paper's fan (:data:`PAPER_FAN`, a round free jet,
+:mod:`perch_gym.physics.fan_jet`) at :data:`FAN_DISTANCE_M`: its mean speed
+there plus Dryden turbulence with the jet's intensity and length scale there
+(:data:`FAN_TURBULENCE`), one value per control step
 (:class:`~perch_gym.physics.wind.WindSeries`), drawn from a generator spawned
-from the env's: the same seed gives the same gust. Without it (the default)
-the gust is steady, as before.
+from the env's: the same seed gives the same gust. ``turbulence=None`` gives
+the steady gust instead, any other :class:`~perch_gym.params.TurbulenceParams`
+that turbulence. The hovering reference holds its point with PX4's position
+loops and default gains (:class:`~perch_gym.px4_hover.PX4HoverController`),
+as the paper's PX4-based vehicle does.
 """
 
 from __future__ import annotations
@@ -27,11 +31,15 @@ import numpy as np
 
 from perch_gym.baselines.benchmark.metrics import position_rmse_m
 from perch_gym.envs.episode_wind import spawn_generator
-from perch_gym.hover import HoverController
 from perch_gym.params import TurbulenceParams
+from perch_gym.physics.fan_jet import FanJet
 from perch_gym.physics.wind import WindSeries
+from perch_gym.px4_hover import PX4HoverController
 
-GUST_SPEED_M_S = 5.0  # the paper's fan
+PAPER_FAN = FanJet()  # the paper's fan: 5 m/s at 1 m (the sizes are our assumptions; see FanJet)
+FAN_DISTANCE_M = 1.0  # the paper's fan-to-vehicle distance
+GUST_SPEED_M_S = PAPER_FAN.speed_m_s(FAN_DISTANCE_M)  # 5 m/s, the paper's
+FAN_TURBULENCE = PAPER_FAN.turbulence(FAN_DISTANCE_M)  # sigma_u / V 0.165, L_u 0.2 m
 GUST_SECONDS = 25.0  # how long the paper's fan blew
 PERCHED_BEFORE_GUST_S = 1.0  # perched this long without a break before the fan starts
 PERCH_DEADLINE_S = 15.0  # a policy that has not perched by then fails the perched test
@@ -42,6 +50,12 @@ PolicyFactory = Callable[[Any], Any]  # env -> object with SB3's predict
 def gust_wind(env: Any, speed_m_s: float) -> np.ndarray:
     """World wind vector: ``speed_m_s`` along the plane's x axis (horizontal and in the plane)."""
     return speed_m_s * env.unwrapped.sim.plane_rot[:, 0].copy()
+
+
+def hover_reference(env: Any, position: np.ndarray) -> PX4HoverController:
+    """The hovering reference's controller for ``env``'s vehicle, holding ``position`` (plane frame)."""
+    sim = env.unwrapped.sim
+    return PX4HoverController(sim.mass_kg, sim.params.rotor.max_thrust_n, position, env.unwrapped.dt)
 
 
 def gust_winds(env: Any, speed_m_s: float, turbulence: TurbulenceParams | None) -> Iterator[np.ndarray]:
@@ -96,7 +110,7 @@ class PerchedGust:
         seconds: float = GUST_SECONDS,
         perch_deadline_s: float = PERCH_DEADLINE_S,
         settle_s: float = PERCHED_BEFORE_GUST_S,
-        turbulence: TurbulenceParams | None = None,
+        turbulence: TurbulenceParams | None = FAN_TURBULENCE,
     ) -> None:
         self.env, self.speed_m_s, self.seconds, self.turbulence = env, speed_m_s, seconds, turbulence
         self.perch_deadline_s, self.settle_s = perch_deadline_s, settle_s
@@ -138,7 +152,7 @@ def perched_gust_test(
     seconds: float = GUST_SECONDS,
     perch_deadline_s: float = PERCH_DEADLINE_S,
     settle_s: float = PERCHED_BEFORE_GUST_S,
-    turbulence: TurbulenceParams | None = None,
+    turbulence: TurbulenceParams | None = FAN_TURBULENCE,
 ) -> dict[str, Any]:
     """Perch without wind, then once perched ``settle_s`` without a break blow for ``seconds``.
 
@@ -152,7 +166,7 @@ def perched_gust_test(
         seconds: the gust window, s.
         perch_deadline_s: the policy must have perched by this time, s (and then stay ``settle_s``).
         settle_s: perched time without a break before the gust, s.
-        turbulence: Dryden turbulence about the gust's mean (None: a steady gust).
+        turbulence: Dryden turbulence about the gust's mean (the fan's by default; None: a steady gust).
 
     Returns:
         ``perched`` (it perched in time), ``held`` (no crash in the window), ``rmse_m``
@@ -185,9 +199,9 @@ def hover_gust_test(
     seed: int,
     speed_m_s: float = GUST_SPEED_M_S,
     seconds: float = GUST_SECONDS,
-    turbulence: TurbulenceParams | None = None,
+    turbulence: TurbulenceParams | None = FAN_TURBULENCE,
 ) -> dict[str, Any]:
-    """The hovering reference: the :class:`HoverController` holds the start point, wind on for ``seconds``.
+    """The hovering reference: :func:`hover_reference` holds the start point, wind on for ``seconds``.
 
     ``turbulence`` as in :func:`perched_gust_test`. Returns the same keys as
     :func:`perched_gust_test` (``perched`` is always True: no perch is asked).
@@ -197,7 +211,7 @@ def hover_gust_test(
         raise ValueError(f"the hover test needs action_type='rates', got {env.unwrapped.action_type!r}")
     obs, info = env.reset(seed=seed)
     sim = env.unwrapped.sim
-    controller = HoverController(sim.mass_kg, sim.params.rotor.max_thrust_n, np.array(info["position"]))
+    controller = hover_reference(env, np.array(info["position"]))
     wind = gust_winds(env, speed_m_s, turbulence)
     window, compute = [], []
     terminated = truncated = False

@@ -89,8 +89,10 @@ def demonstration(incline_deg: float, seed: int) -> dict[str, Any]:
     }
 
 
-def gust_experiment(seed: int, seconds: float, turbulence: TurbulenceParams | None = None) -> dict[str, Any]:
-    """The paper's fan on the ceiling perch and on the hovering vehicle (Fig. 11), steady or turbulent."""
+def gust_experiment(
+    seed: int, seconds: float, turbulence: TurbulenceParams | None = gust.FAN_TURBULENCE
+) -> dict[str, Any]:
+    """The paper's fan on the ceiling perch and on the hovering vehicle (Fig. 11); None: a steady gust."""
     length = gust.gust_episode_seconds(seconds)
     env = gym.make("perch_gym/PerchCeiling-v0", max_episode_seconds=length)
     perched = gust.perched_gust_test(env, ScriptedPerchPolicy, seed, seconds=seconds, turbulence=turbulence)
@@ -98,9 +100,10 @@ def gust_experiment(seed: int, seconds: float, turbulence: TurbulenceParams | No
     env.close()
     for result in (perched, hovering):
         result.pop("compute_s")
-    described = (
-        None if turbulence is None else {"intensity": turbulence.intensity, "length_m": turbulence.length_m}
-    )
+    described = None
+    if turbulence is not None:
+        source = "fan jet at 1 m" if turbulence == gust.FAN_TURBULENCE else "Dryden"
+        described = {"source": source, "intensity": turbulence.intensity, "length_m": turbulence.length_m}
     return {"perched": perched, "hovering": hovering, "seconds": seconds, "turbulence": described}
 
 
@@ -148,9 +151,10 @@ def paper_table(demos: dict[float, dict[str, Any]], gusts: dict[str, Any]) -> li
 
     turbulence = gusts.get("turbulence")
     with_turbulence = (
-        f" (Dryden: sigma_u/V {turbulence['intensity']:g}, L_u {turbulence['length_m']:g} m)"
+        f" ({turbulence.get('source', 'Dryden')}: sigma_u/V {turbulence['intensity']:.3g}, "
+        f"L_u {turbulence['length_m']:.3g} m)"
         if turbulence
-        else ""
+        else " steady"
     )
     rows.append(
         [
@@ -246,11 +250,12 @@ def run(
     out: Path,
     seed: int = 0,
     gust_seconds: float = gust.GUST_SECONDS,
-    gust_turbulence: TurbulenceParams | None = None,
+    gust_turbulence: TurbulenceParams | None = gust.FAN_TURBULENCE,
 ) -> dict[str, Any]:
     """Run every experiment, write reproduce.json/.md and the figures under ``out``; the results.
 
-    ``gust_turbulence`` adds Dryden turbulence about the gust's mean (None: the steady gust).
+    ``gust_turbulence``: the Dryden turbulence about the gust's mean (the fan jet's at 1 m by
+    default; None: a steady gust).
     """
     began = time.perf_counter()
     demos = {incline: demonstration(incline, seed) for incline in INCLINES_DEG}
@@ -299,7 +304,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("INTENSITY", "LENGTH_M"),
         default=None,
         help="Dryden turbulence about the gust: sigma_u / 5 m/s in [0, 1] and L_u in [0.1, 1000] m "
-        "(default: the steady gust)",
+        "(default: the fan jet's at 1 m)",
+    )
+    parser.add_argument(
+        "--steady-gust",
+        action="store_true",
+        help="a steady, uniform gust instead of the fan jet's turbulence",
     )
 
 
@@ -307,7 +317,9 @@ def main(args: argparse.Namespace) -> int:
     """Entry point of ``perch-gym reproduce``."""
     if not (1.0 <= args.gust_seconds <= 120.0):
         raise ValueError(f"--gust-seconds must be in [1, 120] s, got {args.gust_seconds}")
-    turbulence = None
+    if args.steady_gust and args.gust_turbulence is not None:
+        raise ValueError("--steady-gust and --gust-turbulence exclude each other: give one")
+    turbulence = None if args.steady_gust else gust.FAN_TURBULENCE
     if args.gust_turbulence is not None:
         intensity, length = args.gust_turbulence
         turbulence = dataclasses.replace(
