@@ -89,6 +89,7 @@ nav:
           - 2026-12-17 Hold labels and a generalist: experiments/2026-12-17-hold-labels-and-generalist.md
           - 2026-12-18 The pipeline past the vertical: experiments/2026-12-18-pipeline-past-the-vertical.md
           - 2026-12-18 Why the generalist crashes: experiments/2026-12-18-generalist-memory.md
+          - 2026-12-18 The fan's jet and PX4's loops: experiments/2026-12-18-fan-jet-gust.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md
