@@ -161,6 +161,18 @@ def test_the_shipped_from_scratch_wall_policy_loads_and_perches():
     assert_perches_and_saves_power(policy, gym.make(card["env_id"], **card["env_kwargs"]))
 
 
+def test_the_shipped_generalist_perches_on_both_sides_of_the_vertical_with_one_network():
+    policy = load_policy("ppo_Perch-v0")
+    card = policy.card
+    assert card["env_id"] == "perch_gym/Perch-v0" and card["init_from"]["env_id"] == "perch_gym/Perch-v0"
+    # The card's selection seeds give 70% at 0 deg and 60% at 135 deg: none of 4 is a 1-3% event.
+    for incline in (0.0, 135.0):
+        env = gym.make(card["env_id"], incline_deg=incline, **card["env_kwargs"])
+        successes, perched_w, hover_w = fly_from_seeds(policy, env, range(4))
+        assert successes >= 1, incline
+        assert perched_w < hover_w, incline
+
+
 @pytest.mark.slow
 def test_rl_zoo3_trains_from_the_shipped_hyperparameter_file(tmp_path):
     """rl-zoo3's own CLI reads train/hyperparams/ppo.yml and trains on a perch_gym id."""

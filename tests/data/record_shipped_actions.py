@@ -12,6 +12,9 @@ the actions on the same observations and wants them bit for bit.
 ``ppo-scratch_PerchWall-v0``, shipped later, was recorded the same way from
 its training run's own files (SB3's ``PPO.load`` and the run's pickled
 ``VecNormalize``) before its statistics were converted to ``.npz``.
+``ppo_Perch-v0``, shipped later still, never had a pickle (its run wrote
+``.npz`` statistics): its entry was added with this file's ``record`` and the
+loader of its day, so that later loaders must act as that one did.
 """
 
 from __future__ import annotations
