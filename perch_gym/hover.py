@@ -17,6 +17,13 @@ from perch_gym.frames import up_in_plane_from
 from perch_gym.params import GRAVITY
 
 
+def plane_vectors(row: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(position, velocity, plane-from-body rotation (3, 3), world up) of one observation row, plane frame."""
+    sin_a, cos_a = row[OBS_SLICES["incline"]]
+    rotation = row[OBS_SLICES["rotation"]].reshape(3, 3).astype(np.float64)
+    return row[OBS_SLICES["position"]], row[OBS_SLICES["velocity"]], rotation, up_in_plane_from(sin_a, cos_a)
+
+
 class HoverController:
     """Holds a plane-frame position with the ``rates`` action, from the observation only.
 
@@ -82,10 +89,5 @@ class HoverController:
         rows = obs.reshape(-1, OBS_SIZE)
         actions = np.empty((len(rows), 4), dtype=np.float32)
         for k, row in enumerate(rows):
-            sin_a, cos_a = row[OBS_SLICES["incline"]]
-            up_in_plane = up_in_plane_from(sin_a, cos_a)
-            rotation = row[OBS_SLICES["rotation"]].reshape(3, 3).astype(np.float64)
-            actions[k] = self.action(
-                row[OBS_SLICES["position"]], row[OBS_SLICES["velocity"]], rotation, up_in_plane
-            )
+            actions[k] = self.action(*plane_vectors(row))
         return actions.reshape(obs.shape[:-1] + (4,)), state

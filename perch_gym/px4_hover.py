@@ -23,9 +23,10 @@ import numpy as np
 
 from perch_gym.cascade import CascadeController
 from perch_gym.control import ControllerGains
-from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.frames import up_in_plane_from
+from perch_gym.envs.observation import OBS_SIZE
+from perch_gym.hover import plane_vectors
 from perch_gym.params import GRAVITY
+from perch_gym.validation import check_number
 
 
 @dataclass(frozen=True)
@@ -44,10 +45,7 @@ class PX4PositionGains:
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if self.derivative_cutoff_hz <= 0.0:
-            raise ValueError(f"derivative_cutoff_hz must be > 0, got {self.derivative_cutoff_hz!r}")
+            check_number(name, value, 1e-9 if name == "derivative_cutoff_hz" else 0.0)
 
 
 def split_vertical(vector: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,10 +79,8 @@ class PX4HoverController:
         gains: PX4PositionGains | None = None,
         inner_gains: ControllerGains | None = None,
     ) -> None:
-        if not (math.isfinite(dt_s) and dt_s > 0.0):
-            raise ValueError(f"dt_s must be a finite number > 0, got {dt_s!r}")
+        self.dt_s = check_number("dt_s", dt_s, 1e-9)
         self.target = np.asarray(target, dtype=np.float64)
-        self.dt_s = float(dt_s)
         self.gains = gains or PX4PositionGains()
         hover_fraction = mass_kg * GRAVITY / (4.0 * max_thrust_n)
         self.cascade = CascadeController(hover_fraction, "rates", inner_gains)
@@ -141,10 +137,5 @@ class PX4HoverController:
             raise ValueError(f"observation must have shape ({OBS_SIZE},) or (1, {OBS_SIZE}), got {obs.shape}")
         if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
             self.reset()
-        row = obs.reshape(OBS_SIZE).astype(np.float64)
-        sin_a, cos_a = row[OBS_SLICES["incline"]]
-        rotation = row[OBS_SLICES["rotation"]].reshape(3, 3)
-        action = self.action(
-            row[OBS_SLICES["position"]], row[OBS_SLICES["velocity"]], rotation, up_in_plane_from(sin_a, cos_a)
-        )
+        action = self.action(*plane_vectors(obs.reshape(OBS_SIZE).astype(np.float64)))
         return action.astype(np.float32).reshape(obs.shape[:-1] + (4,)), state

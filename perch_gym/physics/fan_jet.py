@@ -30,20 +30,15 @@ Our own assumptions, where the literature gives no single figure for a fan:
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 from perch_gym.params import TurbulenceParams
+from perch_gym.validation import check_number
 
 DECAY_CONSTANT = 5.8  # B, U_c / U0 = B D / x in the developed round jet (HCG 1994 via Pope 2000)
 SPREADING_RATE = 0.094  # S, half-width r_1/2 = S x (same source)
 DEVELOPED_INTENSITY = 0.25  # u' / U_c on the developed jet's axis (same source)
 TRANSVERSE_SIGMA_RATIO = 0.8  # sigma_v / sigma_u and sigma_w / sigma_u, about 0.2 / 0.25 (same source)
-
-
-def _check(name: str, value: float, low: float, high: float) -> None:
-    if not (math.isfinite(value) and low <= value <= high):
-        raise ValueError(f"{name} must be in [{low:g}, {high:g}], got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -67,9 +62,9 @@ class FanJet:
     outlet_intensity: float = 0.10
 
     def __post_init__(self) -> None:
-        _check("outlet_diameter_m", self.outlet_diameter_m, 0.05, 3.0)
-        _check("outlet_speed_m_s", self.outlet_speed_m_s, 1e-9, 30.0)
-        _check("outlet_intensity", self.outlet_intensity, 0.0, 0.5)
+        check_number("outlet_diameter_m", self.outlet_diameter_m, 0.05, 3.0)
+        check_number("outlet_speed_m_s", self.outlet_speed_m_s, 1e-9, 30.0)
+        check_number("outlet_intensity", self.outlet_intensity, 0.0, 0.5)
 
     @property
     def core_length_m(self) -> float:
@@ -78,18 +73,18 @@ class FanJet:
 
     def speed_m_s(self, distance_m: float) -> float:
         """The mean speed on the axis at ``distance_m`` from the outlet, m/s."""
-        _check("distance_m", distance_m, 0.0, 1000.0)
+        check_number("distance_m", distance_m, 0.0, 1000.0)
         return self.outlet_speed_m_s * min(1.0, self.core_length_m / max(distance_m, 1e-12))
 
     def intensity(self, distance_m: float) -> float:
         """sigma_u / mean speed on the axis at ``distance_m``."""
-        _check("distance_m", distance_m, 0.0, 1000.0)
+        check_number("distance_m", distance_m, 0.0, 1000.0)
         share = min(1.0, distance_m / self.core_length_m)
         return self.outlet_intensity + (DEVELOPED_INTENSITY - self.outlet_intensity) * share
 
     def length_scale_m(self, distance_m: float) -> float:
         """The turbulence's length scale L_u at ``distance_m``: the jet's half-width, m."""
-        _check("distance_m", distance_m, 0.0, 1000.0)
+        check_number("distance_m", distance_m, 0.0, 1000.0)
         return max(0.5 * self.outlet_diameter_m, SPREADING_RATE * distance_m)
 
     def turbulence(self, distance_m: float) -> TurbulenceParams:
