@@ -23,7 +23,7 @@ import numpy as np
 
 from perch_gym.normalisation import Normalisation, legacy_path, load_pickle, stats_path
 from perch_gym.params import package_folder
-from perch_gym.sb3_zip import ALGORITHMS, load_model
+from perch_gym.sb3_zip import ALGORITHMS, algorithm_in_zip, load_model
 
 POLICY_DIR = package_folder("train", "policies")
 
@@ -149,7 +149,7 @@ def load_policy(
     expected = algorithm or _algorithm_in_card(card)
     hyperparams = (card or {}).get("hyperparameters") or {}
     model = load_model(path, device=device, hyperparams=hyperparams, allow_pickle=allow_pickle)
-    found = type(model).__name__.lower()
+    found = algorithm_in_zip(path)
     if expected is not None and expected != found:
         source = f"its card {card_path}" if algorithm is None else "the caller"
         raise ValueError(f"{path} holds a {found.upper()} model, but {source} says {expected.upper()}")

@@ -110,7 +110,7 @@ def make_perch_vec_env(
         env_id: a perch_gym id (its registered kwargs, e.g. the incline, apply).
         n_envs: number of vehicles.
         seed: seeds vehicle i with ``seed + i`` at the first reset.
-        num_threads: threads for the compiled step (default: all cores).
+        num_threads: threads for the compiled step (default 1, as :class:`PerchVectorEnv`).
         **kwargs: PerchEnv arguments (override the id's).
 
     """

@@ -21,9 +21,12 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from perch_gym.hyperparams import perch_spaces
+from perch_gym.sbx_zip import SBX_ALGORITHMS, is_sbx_zip, load_sbx_model, sbx_algorithm, sbx_class
 
-ALGORITHMS = ("ppo", "sac", "td3", "tqc")  # TQC: sb3-contrib's (the train extra installs it)
+# TQC: sb3-contrib's; sbx_*: SBX's, in JAX (perch_gym.sbx_zip; the train extra installs both).
+SB3_ALGORITHMS = ("ppo", "sac", "td3", "tqc")
+ALGORITHMS = SB3_ALGORITHMS + tuple(SBX_ALGORITHMS)
 SERIALIZED = ":serialized:"
 # Where each algorithm's MlpPolicy class lives, and a data entry only that algorithm saves.
 _POLICY_MODULE = {
@@ -68,6 +71,8 @@ def algorithm_class(algo: str) -> type:
     """The class of ``algo`` (one of :data:`ALGORITHMS`): SB3's, or sb3-contrib's for TQC."""
     if algo not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algo!r}")
+    if algo in SBX_ALGORITHMS:
+        return sbx_class(algo)
     if algo == "tqc":
         try:
             from sb3_contrib import TQC
@@ -82,25 +87,17 @@ def algorithm_class(algo: str) -> type:
 def algorithm_in_zip(path: Path | str, data: dict[str, Any] | None = None) -> str:
     """One of :data:`ALGORITHMS`, from the zip's own entries (its policy class's module, its settings)."""
     data = read_data(path) if data is None else data
+    if is_sbx_zip(data):
+        return sbx_algorithm(path, data)
     policy_class = data.get("policy_class")
     module = policy_class.get("__module__") if isinstance(policy_class, dict) else None
-    for algo in ALGORITHMS:
+    for algo in SB3_ALGORITHMS:
         if module == _POLICY_MODULE[algo] and _OWN_ENTRY[algo] in data:
             return algo
     raise ValueError(
         f"{path} holds no PPO, SAC, TD3 or TQC model (its policy class comes from {module!r}); "
         f"perch_gym loads {', '.join(a.upper() for a in ALGORITHMS)}"
     )
-
-
-def perch_spaces() -> tuple[Any, Any]:
-    """The observation and action spaces of every perch_gym env (all ids and action types share them)."""
-    import gymnasium as gym
-
-    from perch_gym.envs.observation import OBS_LIMITS
-
-    observation = gym.spaces.Box(-OBS_LIMITS, OBS_LIMITS, dtype=np.float32)
-    return observation, gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
 
 
 def _check_space(path: Path | str, key: str, saved: dict[str, Any], space: Any) -> None:
@@ -182,7 +179,7 @@ def _target_entropy(path: Path | str, hyperparams: dict[str, Any], n_actions: in
 
 def _from_hyperparams(path: Path | str, algo: str, hyperparams: dict[str, Any], key: str) -> Any:
     """``train_freq``, ``action_noise`` or ``policy_kwargs`` as the training CLI builds them."""
-    from perch_gym.train.run_files import algorithm_kwargs
+    from perch_gym.hyperparams import algorithm_kwargs
 
     if key == "train_freq":
         value = hyperparams.get("train_freq", 1)  # SB3's default for SAC and TD3
@@ -209,7 +206,7 @@ def load_model(
     """The SB3 model in ``path``, its class read from the zip, nothing in it unpickled.
 
     Args:
-        path: an SB3 ``.zip``.
+        path: an SB3 ``.zip``, or perch_gym's zip of an SBX model (:mod:`perch_gym.sbx_zip`).
         algorithm: the algorithm the caller expects (one of :data:`ALGORITHMS`); the zip must hold it.
         env: SB3's ``env`` argument (to train on).
         device: torch device.
@@ -226,6 +223,8 @@ def load_model(
     algo = algorithm_in_zip(path, data)
     if algorithm is not None and algorithm.lower() != algo:
         raise ValueError(f"{path} holds a {algo.upper()} model, not {algorithm.upper()}")
+    if is_sbx_zip(data):
+        return load_sbx_model(path, algo, env=env, hyperparams=hyperparams)
     objects = None if allow_pickle else safe_objects(path, algo, data, hyperparams)
     try:
         return algorithm_class(algo).load(path, env=env, device=device, custom_objects=objects)
@@ -237,6 +236,7 @@ def load_model(
 
 __all__ = [
     "ALGORITHMS",
+    "SB3_ALGORITHMS",
     "algorithm_class",
     "algorithm_in_zip",
     "load_model",

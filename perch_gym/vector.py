@@ -126,7 +126,8 @@ class PerchVectorEnv(gym.vector.VectorEnv):
 
     Args:
         num_envs: number of vehicles.
-        num_threads: threads for the step (default: all numba threads, i.e. the cores).
+        num_threads: threads for the step (default 1: one thread holds its speed when the other
+            cores are busy, where all of them fall to half; see :mod:`perch_gym.threads`).
         inclines_deg: one ``incline_deg`` per vehicle (default: the shared one); the
             board's incline changes only where it stands, not the scene or the task rules.
         **kwargs: the :class:`PerchEnv` arguments, shared by every vehicle.
@@ -150,7 +151,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         if kwargs.get("render_mode") is not None:
             raise ValueError("render_mode is not supported by PerchVectorEnv; render a single PerchEnv")
         self.num_envs = int(num_envs)
-        self.num_threads = num_threads or max_threads
+        self.num_threads = num_threads or 1
         if inclines_deg is None:
             self.envs = [PerchEnv(**kwargs) for _ in range(self.num_envs)]
         elif len(inclines_deg) != self.num_envs or "incline_deg" in kwargs:

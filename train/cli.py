@@ -75,6 +75,18 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-every", type=int, default=200_000, help="env steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=50)
     parser.add_argument("--final-episodes", type=int, default=50, help="episodes of the card's evaluation")
+    parser.add_argument(
+        "--threads",
+        default=None,
+        help="threads for the learner (torch, JAX) and the compiled step: N for both, or LEARNER,STEP "
+        "(default: 1,1, which holds its speed when the machine is shared); recorded on the card",
+    )
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="write profile.json and profile.md: the wall-clock split into env step, forward passes, "
+        "updates, evaluations, checkpoints",
+    )
 
 
 def _add_start_arguments(parser: argparse.ArgumentParser) -> None:

@@ -22,11 +22,10 @@ import numpy as np
 import yaml
 
 from perch_gym.atomic_files import write_json_atomic, write_text_atomic
+from perch_gym.hyperparams import algorithm_kwargs, parse_policy_kwargs  # noqa: F401  (importable from here)
 from perch_gym.validation import UsageError
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
-# rl-zoo3's keys that are not arguments of the algorithm itself.
-_RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std")
 # The card's evaluation episodes are seeded from the run's seed plus this, clear
 # of training (seed + i) and of the evaluation env (seed + 10,000).
 CARD_SEED_OFFSET = 20_000
@@ -45,61 +44,6 @@ def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[s
     return dict(blocks[env_id])
 
 
-def algorithm_kwargs(algo: str, hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
-    """Hyperparameters as the SB3 constructor wants them (policy_kwargs parsed, noise built)."""
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    kwargs = {k: v for k, v in hyperparams.items() if k not in _RUN_KEYS}
-    if isinstance(kwargs.get("policy_kwargs"), str):
-        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"])
-    if hyperparams.get("noise_type") == "normal":
-        std = float(hyperparams.get("noise_std", 0.1))
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
-    return kwargs
-
-
-def parse_policy_kwargs(text: str) -> dict[str, Any]:
-    """rl-zoo3's ``policy_kwargs`` expression, read, not run.
-
-    For example ``dict(net_arch=[256, 256], activation_fn=nn.ReLU)``.
-
-    Only ``dict(...)`` calls with keyword arguments, ``{...}``, lists, tuples,
-    numbers, strings, booleans, None and ``nn.<Module class>`` names are
-    allowed; anything else is refused with the text that held it.
-    """
-    import ast
-
-    import torch
-
-    def value(node: ast.AST) -> Any:
-        if isinstance(node, ast.Constant):
-            return node.value
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-            return -value(node.operand)
-        if isinstance(node, (ast.List, ast.Tuple)):
-            items = [value(item) for item in node.elts]
-            return items if isinstance(node, ast.List) else tuple(items)
-        if isinstance(node, ast.Dict) and None not in node.keys:
-            return {value(k): value(v) for k, v in zip(node.keys, node.values)}
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
-            if not node.args and all(k.arg for k in node.keywords):
-                return {k.arg: value(k.value) for k in node.keywords}
-        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn":
-            module = getattr(torch.nn, node.attr, None)
-            if isinstance(module, type) and issubclass(module, torch.nn.Module):
-                return module
-        raise ValueError(f"policy_kwargs: cannot read {ast.unparse(node)!r} in {text!r}")
-
-    try:
-        tree = ast.parse(text, mode="eval")
-    except SyntaxError as error:
-        raise ValueError(f"policy_kwargs: {text!r} is not an expression ({error.msg})") from None
-    parsed = value(tree.body)
-    if not isinstance(parsed, dict):
-        raise ValueError(f"policy_kwargs must be a dict(...), got {text!r}")
-    return parsed
-
-
 def unit_variance_where_constant(variance: np.ndarray) -> np.ndarray:
     """Observation variances with those of features that never moved (below CONSTANT_FEATURE_VAR) set to 1.
 
@@ -115,7 +59,15 @@ def jsonable(values: dict[str, Any]) -> dict[str, Any]:
 
 
 def model_bytes(model: Any) -> bytes:
-    """The SB3 zip of ``model``, in memory (written to disk atomically by the caller)."""
+    """The zip of ``model``, in memory (written to disk atomically by the caller).
+
+    SB3's own zip, or for an SBX model perch_gym's pickle-free one (:mod:`perch_gym.sbx_zip`).
+    """
+    from perch_gym.sbx_zip import SBX_ALGORITHMS, sbx_model_bytes
+
+    for algo, name in SBX_ALGORITHMS.items():
+        if type(model).__module__.startswith("sbx.") and type(model).__name__ == name:
+            return sbx_model_bytes(model, algo)
     buffer = io.BytesIO()
     model.save(buffer)
     return buffer.getvalue()

@@ -151,7 +151,10 @@ def _fresh_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def read_inputs(args: argparse.Namespace) -> RunInputs:
     """Everything the run reads before it starts, checked (UsageError naming what is wrong)."""
+    from perch_gym.threads import parse_threads
+
     args.allow_pickle = bool(getattr(args, "allow_pickle", False))
+    args.thread_counts = parse_threads(getattr(args, "threads", None))
     check_arguments(args)
     try:
         hyperparams, elapsed_before, checkpoint = restore_settings(args)
@@ -225,15 +228,23 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     """Run (or resume) one training run; return its card."""
     from perch_gym.atomic_files import write_bytes_atomic
     from perch_gym.normalisation import Normalisation
+    from perch_gym.threads import apply_learner_threads
 
     out = Path(args.out)
     hyperparams, elapsed_before, checkpoint, state, demonstration_loss, curriculum, init = read_inputs(args)
+    apply_learner_threads(args.thread_counts)
     venv, eval_venv = _normalised_envs(args, hyperparams, *_make_envs(args), checkpoint, init)
     model = build_model(args, hyperparams, venv, checkpoint, init)
     run = TrainingCallbacks(args, hyperparams, out, elapsed_before, state, curriculum, eval_venv)
     callbacks = run.callbacks(model, venv, demonstration_loss)
-    remaining = max(0, args.timesteps - model.num_timesteps)
+    profile = _start_profile(args, model, venv, callbacks)
+    steps_at_start = model.num_timesteps
+    remaining = max(0, args.timesteps - steps_at_start)
     model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=checkpoint is None)
+    if profile is not None:
+        from perch_gym.train.profile import write_profile
+
+        write_profile(out, profile, model.num_timesteps - steps_at_start, args.thread_counts.card())
     write_bytes_atomic(out / "model.zip", model_bytes(model))
     if hyperparams.get("normalize", False):
         Normalisation.of(venv).save(out / "model.vecnormalize.npz")
@@ -244,15 +255,31 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     return _finish(args, hyperparams, model, wall, curriculum, run.staging, init, demonstration_loss)
 
 
+def _start_profile(args: argparse.Namespace, model: Any, venv: Any, callbacks: Any) -> Any:
+    """``--profile``'s Profile, timing the run from here (None without the option)."""
+    if not getattr(args, "profile", False):
+        return None
+    from perch_gym.train.profile import Profile, profile_run
+
+    profile = Profile()
+    profile_run(model, venv, callbacks, profile)
+    return profile
+
+
 def _make_envs(args: argparse.Namespace) -> tuple[Any, Any]:
     """The training env and the evaluation env (seeds apart from the training ones)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from perch_gym.sb3 import make_perch_vec_env
 
-    venv = VecMonitor(make_perch_vec_env(args.env, n_envs=args.n_envs, seed=args.seed, **args.env_kwargs))
+    step_threads = args.thread_counts.step
+    venv = VecMonitor(
+        make_perch_vec_env(args.env, args.n_envs, args.seed, num_threads=step_threads, **args.env_kwargs)
+    )
     eval_venv = VecMonitor(
-        make_perch_vec_env(args.env, n_envs=min(args.n_envs, 8), seed=args.seed + 10_000, **args.env_kwargs)
+        make_perch_vec_env(
+            args.env, min(args.n_envs, 8), args.seed + 10_000, num_threads=step_threads, **args.env_kwargs
+        )
     )
     return venv, eval_venv
 
@@ -305,9 +332,14 @@ def _adaptable(venv: Any) -> None:
 def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str, Any] | None) -> Any:
     """The model: the checkpoint's, or a new one (with the warm start's weights)."""
     from perch_gym.sb3_zip import algorithm_class, load_model
+    from perch_gym.sbx_zip import SBX_ALGORITHMS, build_sbx_model
 
     if checkpoint is not None:
         return load_model(checkpoint / "model.zip", args.algo, env=venv, hyperparams=hyperparams)
+    if args.algo in SBX_ALGORITHMS:
+        if init:
+            raise UsageError(f"--init-from is not available for --algo {args.algo} (SBX models)")
+        return build_sbx_model(args.algo, hyperparams, venv, seed=args.seed)
     kwargs = algorithm_kwargs(args.algo, hyperparams, venv.action_space.shape[0])
     algo_cls = algorithm_class(args.algo)
     model = algo_cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", **kwargs)
@@ -430,6 +462,7 @@ def _finish(args, hyperparams, model, wall, curriculum, staging, init, demonstra
         "wall_clock_s": round(wall, 1),
         "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1),
         "seed": args.seed,
+        "threads": args.thread_counts.card(),
         "curriculum": _curriculum_card(args, curriculum, staging),
         "init_from": init["card"] if init else None,
         "demonstrations": _demonstrations_card(args, demonstration_loss),
