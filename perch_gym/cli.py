@@ -81,6 +81,11 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
     results["planning_ms"] = planning_timings(repeats=args.plan_repeats)
     results["mpc_ms"] = mpc_timings()
+    if args.training:
+        from perch_gym.tools import perf_training
+
+        with _progress(perf_training.PROGRESS_TICKS, "perf --training") as bar:
+            results["training"] = perf_training.run(progress=bar)
     paths = perf.write_perf_outputs(results, Path(args.out))
     print(perf.perf_table(results))
     print(f"wrote {', '.join(str(path) for path in paths)}")
@@ -269,6 +274,11 @@ def _add_tool_commands(sub) -> None:
     perf.add_argument("--steps", type=int, default=5000, help="timed steps per measurement")
     perf.add_argument("--repeats", type=int, default=3, help="best of this many timings")
     perf.add_argument("--plan-repeats", type=int, default=20, help="MINCO planning repeats per case")
+    perf.add_argument(
+        "--training",
+        action="store_true",
+        help="also time training under each thread setting, idle and beside a busy core (about 6 min)",
+    )
     perf.add_argument("--out", default="out/perf")
     perf.set_defaults(func=cmd_perf)
 

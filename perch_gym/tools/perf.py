@@ -349,6 +349,10 @@ def perf_table(results: dict[str, Any]) -> str:
         rows = [[mpc["cycles"], mpc["median_ms"], mpc["p99_ms"], mpc["max_ms"], mpc["infeasible_cycles"]]]
         headers = ["cycles", "median", "99th percentile", "max", "infeasible cycles"]
         table += "\nPerching MPC solve time per cycle, closed loop (ms)\n\n" + markdown_table(headers, rows)
+    if results.get("training"):
+        from perch_gym.tools.perf_training import training_table
+
+        table += training_table(results["training"])
     return table
 
 

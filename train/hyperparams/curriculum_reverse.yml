@@ -7,6 +7,20 @@
 # Promotion is judged on 20 deterministic episodes from the stage's start every 100,000
 # steps: PPO's action noise breaks for an instant perches that the policy itself holds
 # (on the wall: 6 of 6 deterministic episodes perched where 0 of 6 noisy ones counted).
+# The ceiling: its perched attitude is the level hover, so only the start distance moves.
+perch_gym/PerchCeiling-v0:
+  promote_at: 0.5
+  promote_on: evaluation
+  eval_episodes: 20
+  eval_every: 100000
+  stages:
+    - {incline_deg: 0.0, start_distance: 0.2, reset_noise_scale: 0.3, randomize: false}
+    - {start_distance: 0.35, reset_noise_scale: 0.5}
+    - {start_distance: 0.5, reset_noise_scale: 1.0}
+    - {start_distance: 0.7, randomize: true}
+    - {start_distance: 0.85}
+    - {start_distance: 1.0}
+
 perch_gym/PerchWall-v0:
   promote_at: 0.5
   promote_on: evaluation
