@@ -71,6 +71,22 @@ def _compile_mode() -> bool:
     return False
 
 
+def _own_thread_pool() -> None:
+    """Give numba's parallel loops a thread pool of their own (``workqueue``), not OpenMP's.
+
+    numba's OpenMP layer binds the libgomp that torch has already loaded, and
+    its first parallel launch sets that library's thread count to numba's
+    (every core), silently undoing ``torch.set_num_threads(1)``: measured, a
+    PPO run "on one thread" then spun a second torch thread at 50% of a core,
+    and two such runs side by side ran 8 times slower than one. The
+    ``workqueue`` layer shares nothing with torch. ``NUMBA_THREADING_LAYER``
+    still chooses, where the user sets it.
+    """
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        numba.config.THREADING_LAYER = "workqueue"
+
+
+_own_thread_pool()
 COMPILED = _compile_mode()
 
 if COMPILED:

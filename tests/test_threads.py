@@ -59,3 +59,20 @@ def test_a_profiled_run_accounts_for_its_wall_clock_and_records_its_threads(tmp_
     assert all(row["seconds"] >= 0 for name, row in sections.items() if name != "other")
     assert sections["evaluation"]["seconds"] > 0 and sections["updates"]["seconds"] > 0
     assert "| updates |" in (out / "profile.md").read_text()
+
+
+def test_the_compiled_step_leaves_torch_at_the_threads_it_was_given():
+    # numba's OpenMP layer shares torch's libgomp and used to reset its thread count to every core.
+    torch = pytest.importorskip("torch")
+    import numpy as np
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        vec = PerchVectorEnv(2, num_threads=numba.config.NUMBA_NUM_THREADS)
+        vec.reset(seed=0)
+        vec.step(np.zeros((2, 4), dtype=np.float32))
+        assert torch.get_num_threads() == 1
+        assert numba.threading_layer() != "omp"
+    finally:
+        torch.set_num_threads(before)
