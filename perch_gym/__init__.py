@@ -15,7 +15,7 @@ from perch_gym.envs.task import TaskConfig
 
 __version__ = "0.1.0"
 
-_ENTRY = "perch_gym.envs.perch:PerchEnv"
+_ENTRY = "perch_gym.envs.perch:make_perch_env"
 _VECTOR_ENTRY = "perch_gym.vector:PerchVectorEnv"
 
 ENV_IDS = {

@@ -14,7 +14,9 @@ number came through unchanged.
 from __future__ import annotations
 
 import io
+import math
 import pickle
+import zipfile
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from perch_gym.atomic_files import write_bytes_atomic
+from perch_gym.validation import check_number
 
 SUFFIX = ".vecnormalize.npz"
 LEGACY_SUFFIX = ".vecnormalize.pkl"
@@ -80,29 +83,55 @@ class Normalisation:
 
     @classmethod
     def load(cls, path: Path | str) -> Normalisation:
-        """Read a ``.npz`` written by :meth:`save`; raise ValueError naming the file if it is not one."""
+        """Read a ``.npz`` written by :meth:`save`.
+
+        Raises:
+            ValueError: naming the file: not a NumPy ``.npz`` (a ``.npy``, a truncated zip), a
+                field missing or of the wrong shape, or a value that cannot normalise.
+
+        """
         try:
-            with np.load(path, allow_pickle=False) as data:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):  # a .npy renamed
+                raise ValueError("a single NumPy array, not an .npz archive")
+            with data:
                 values = {f.name: data[f.name] for f in fields(cls)}
-        except (OSError, ValueError, KeyError, EOFError) as error:
+        except (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path} is not a perch_gym normalisation file ({error})") from None
-        stats = cls(
-            **{
-                name: value if name.endswith(("_mean", "_var")) else value.item()
-                for name, value in values.items()
-            }
-        )
+        stats = cls(**{name: _field_value(path, name, value) for name, value in values.items()})
         stats._check(path)
         return stats
 
     def _check(self, path: Path | str) -> None:
+        """Raise ValueError naming ``path`` unless these statistics can normalise observations."""
         arrays = (self.obs_mean, self.obs_var, self.ret_mean, self.ret_var)
         if self.obs_mean.ndim != 1 or self.obs_var.shape != self.obs_mean.shape:
             raise ValueError(f"{path}: obs_mean and obs_var must be vectors of one length")
         if not all(np.issubdtype(a.dtype, np.floating) and np.all(np.isfinite(a)) for a in arrays):
             raise ValueError(f"{path}: the means and variances must be finite floats")
-        if np.any(self.obs_var < 0) or np.any(self.ret_var < 0) or self.epsilon <= 0 or self.clip_obs <= 0:
-            raise ValueError(f"{path}: variances must be >= 0 and epsilon, clip_obs > 0")
+        if np.any(self.obs_var < 0) or np.any(self.ret_var < 0):
+            raise ValueError(f"{path}: variances must be >= 0")
+        # (lo, hi) of each scalar; check_number also refuses NaN, which compares False with any bound
+        for name, lo, hi in _SCALAR_RANGES:
+            try:
+                check_number(name, getattr(self, name), lo, hi)
+            except ValueError as error:
+                raise ValueError(f"{path}: {error}") from None
+        if self.epsilon == 0:
+            raise ValueError(f"{path}: epsilon must be > 0, got 0.0")
+        for name in ("clip_obs", "clip_reward"):  # inf (no clipping) is allowed; NaN fails "> 0"
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value > 0):
+                raise ValueError(f"{path}: {name} must be > 0 (inf: no clipping), got {value!r}")
+
+    def check_size(self, path: Path | str, size: int) -> Normalisation:
+        """Return self if it is of ``size`` observations; else raise ValueError naming ``path``."""
+        if self.obs_mean.shape != (size,):
+            raise ValueError(
+                f"{path}: the statistics are of {self.obs_mean.shape[0]} observations, "
+                f"perch_gym's observation has {size}"
+            )
+        return self
 
     def wrap(self, venv: Any) -> Any:
         """An SB3 ``VecNormalize`` over ``venv`` holding these statistics (as ``VecNormalize.load`` would)."""
@@ -143,6 +172,31 @@ class Normalisation:
             if a.dtype != b.dtype or a.shape != b.shape or not np.array_equal(a, b):
                 return False
         return True
+
+
+# Allowed range of each count and setting but the clip values (epsilon also > 0, checked apart).
+_SCALAR_RANGES = (
+    ("obs_count", 0.0, math.inf),
+    ("ret_count", 0.0, math.inf),
+    ("epsilon", 0.0, 1.0),
+    ("gamma", 0.0, 1.0),
+)
+
+
+_FLAGS = ("norm_obs", "norm_reward", "training")
+
+
+def _field_value(path: Path | str, name: str, value: np.ndarray) -> Any:
+    """A field as the dataclass holds it: the arrays as they are, every other field a scalar."""
+    if name.endswith(("_mean", "_var")):
+        return value
+    if value.shape != ():
+        raise ValueError(f"{path}: {name} must be a single value, got an array of shape {value.shape}")
+    flag = name in _FLAGS
+    if (value.dtype.kind == "b") != flag or value.dtype.kind not in "biuf":
+        kind = "True or False" if flag else "a number"
+        raise ValueError(f"{path}: {name} must be {kind}, got {value.item()!r}")
+    return value.item()
 
 
 def load_pickle(path: Path | str) -> Normalisation:

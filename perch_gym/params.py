@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from perch_gym.validation import check_number
+from perch_gym.validation import check_real
 
 GRAVITY = 9.81  # m/s^2, world -z
 AIR_DENSITY = 1.225  # kg/m^3, ISA sea level
@@ -228,12 +228,16 @@ _GROUPS = ("rotor", "proximity", "power", "drag", "contact")
 # Range checks for overrides: (low, high) inclusive, per field name.
 _LIMITS: dict[str, tuple[float, float]] = {
     "thrust_coeff": (1e-9, 1e-4),
-    "torque_to_thrust": (0.0, 0.1),
+    # Not 0: a rotor that makes thrust absorbs shaft power and gives a yaw torque
+    # (k_m / k_f ~ 0.01 m for 5-in props); at 0 the power model and the mixer divide by zero.
+    "torque_to_thrust": (0.001, 0.1),
     "max_speed_rad_s": (100.0, 20000.0),
     "motor_time_constant_s": (1e-4, 1.0),
     "deadband": (0.0, 0.5),
     "reversal_dead_time_s": (0.0, 1.0),
-    "reverse_thrust_ratio": (0.0, 1.0),
+    # Not 0: the env is a 3D-mode vehicle whose reversed collective needs some reverse thrust
+    # (asymmetric blades give ~0.3-0.5); at 0 the allocation and the cascade divide by zero.
+    "reverse_thrust_ratio": (0.1, 1.0),
     "stopped_speed_ratio": (0.0, 0.5),
     "prop_radius_m": (0.01, 0.5),
     "ceiling_a0": (0.0, 5.0),
@@ -282,7 +286,7 @@ def check_override(name: str, value: Any) -> float:
     """
     if name not in _LIMITS:
         raise ValueError(f"vehicle: unknown parameter {name!r}; allowed: {', '.join(override_names())}")
-    return check_number(f"vehicle[{name!r}]", value, *_LIMITS[name])
+    return check_real(f"vehicle[{name!r}]", value, *_LIMITS[name])
 
 
 def apply_overrides(params: VehicleParams, overrides: dict[str, Any]) -> VehicleParams:

@@ -23,7 +23,7 @@ import numpy as np
 
 from perch_gym.normalisation import Normalisation, legacy_path, load_pickle, stats_path
 from perch_gym.params import package_folder
-from perch_gym.sb3_zip import ALGORITHMS, algorithm_in_zip, load_model
+from perch_gym.sb3_zip import ALGORITHMS, algorithm_in_zip, load_model, perch_spaces
 
 POLICY_DIR = package_folder("train", "policies")
 
@@ -127,8 +127,9 @@ def load_policy(
     """Load a shipped policy by name, or an SB3 zip by path, with its normalisation and card.
 
     The algorithm is read from the zip itself; ``algorithm``, or the card's
-    ``sb3_class``/``algorithm`` where it names one of :data:`ALGORITHMS`,
-    must agree with it.
+    ``sb3_class`` (else its ``algorithm``), must agree with it. A card must name
+    a registered env id, an action type the env has and one of :data:`ALGORITHMS`;
+    the statistics must be of perch_gym's observation size.
 
     Args:
         name_or_path: a shipped policy's name or the path of an SB3 zip.
@@ -146,7 +147,7 @@ def load_policy(
     path = policy_files(name_or_path)
     card_path = path.with_suffix(".json")
     card = _read_card(card_path) if card_path.is_file() else None
-    expected = algorithm or _algorithm_in_card(card)
+    expected = algorithm or _algorithm_in_card(card, card_path)
     hyperparams = (card or {}).get("hyperparameters") or {}
     model = load_model(path, device=device, hyperparams=hyperparams, allow_pickle=allow_pickle)
     found = algorithm_in_zip(path)
@@ -163,14 +164,37 @@ def _read_card(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path} is not a readable policy card ({error})") from None
     if not isinstance(card, dict):
         raise ValueError(f"{path} is not a policy card (not a JSON object)")
+    _check_card_env(path, card)
+    for key in ("env_kwargs", "hyperparameters"):
+        if not isinstance(card.get(key) or {}, dict):
+            raise ValueError(f"{path}: its {key} must be a JSON object, got {card[key]!r}")
     return card
+
+
+def _check_card_env(path: Path, card: dict[str, Any]) -> None:
+    """The card's env id must be registered and its action type one the env has (else ValueError)."""
+    import gymnasium as gym
+
+    from perch_gym.control import ACTION_TYPES
+
+    env_id = card.get("env_id")
+    if env_id is not None:
+        try:
+            gym.spec(env_id)
+        except (gym.error.Error, TypeError, AttributeError):  # NameNotFound, a malformed id, not a str
+            raise ValueError(f"{path}: its env_id {env_id!r} is not a registered Gymnasium id") from None
+    env_kwargs = card.get("env_kwargs")
+    action_type = env_kwargs.get("action_type", "rates") if isinstance(env_kwargs, dict) else "rates"
+    if action_type not in ACTION_TYPES:
+        raise ValueError(f"{path}: its action_type must be one of {ACTION_TYPES}, got {action_type!r}")
 
 
 def normalisation_of(path: Path, allow_pickle: bool = False) -> Normalisation | None:
     """The statistics beside the zip: the ``.npz``; SB3's ``.pkl`` only if allowed; None if neither."""
     npz, pkl = stats_path(path), legacy_path(path)
+    size = perch_spaces()[0].shape[0]  # every perch_gym policy sees the same observation
     if npz.is_file():
-        return Normalisation.load(npz)
+        return Normalisation.load(npz).check_size(npz, size)
     if pkl.is_file():
         if not allow_pickle:
             raise ValueError(
@@ -178,11 +202,23 @@ def normalisation_of(path: Path, allow_pickle: bool = False) -> Normalisation | 
                 f"{npz.name} instead. If you made the file yourself, convert it once with "
                 f"`perch-gym convert-normalisation {pkl}` or load with allow_pickle=True (--allow-pickle)"
             )
-        return load_pickle(pkl)
+        return load_pickle(pkl).check_size(pkl, size)
     return None
 
 
-def _algorithm_in_card(card: dict[str, Any] | None) -> str | None:
-    """The SB3 class a card names: ``sb3_class`` (imitation cards), else its ``algorithm``."""
-    algo = (card or {}).get("sb3_class") or (card or {}).get("algorithm")
-    return algo if algo in ALGORITHMS else None
+def _algorithm_in_card(card: dict[str, Any] | None, path: Path) -> str | None:
+    """The SB3 class a card names: ``sb3_class`` (imitation cards), else its ``algorithm``.
+
+    Raises:
+        ValueError: naming the card, if that is not one of :data:`ALGORITHMS`.
+
+    """
+    key = "sb3_class" if (card or {}).get("sb3_class") else "algorithm"
+    algo = (card or {}).get(key)
+    if algo is None:
+        return None
+    if not (isinstance(algo, str) and algo.lower() in ALGORITHMS):
+        raise ValueError(
+            f"{path}: its {key} {algo!r} is not an algorithm perch_gym loads ({', '.join(ALGORITHMS)})"
+        )
+    return algo.lower()

@@ -53,18 +53,79 @@ _RESET_ON_LEARN = (
 )
 _SCHEDULES = ("lr_schedule", "clip_range", "clip_range_vf", "learning_rate")
 _CONSTANT = re.compile(r"ConstantSchedule\(val=([-+0-9.eE]+)\)")
+# Largest uncompressed entries read from a zip: the shipped ``data`` entries are ~25 KB and
+# their largest weights file ~1.5 MB; the limits leave room for far bigger networks.
+DATA_ENTRY_LIMIT = 64 * 2**20
+ENTRY_LIMIT = 512 * 2**20
 
 
 def read_data(path: Path | str) -> dict[str, Any]:
-    """The zip's ``data`` entry as JSON, nothing deserialised; ValueError naming the file otherwise."""
+    """The zip's ``data`` entry as JSON, nothing deserialised; ValueError naming the file otherwise.
+
+    Every entry's declared size is checked first (:func:`check_entry_sizes`), so that
+    neither this read nor SB3's later read of the weights can exhaust memory.
+    """
     try:
         with zipfile.ZipFile(path) as archive:
+            check_entry_sizes(path, archive)
             data = json.loads(archive.read("data").decode())
     except (zipfile.BadZipFile, KeyError, OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise ValueError(f"{path} is not an SB3 model zip ({type(error).__name__}: {error})") from None
+    except RecursionError:  # JSON nested deeper than Python's parser recurses
+        raise ValueError(f"{path} is not an SB3 model zip (its data entry is nested too deeply)") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path} is not an SB3 model zip (its data entry is not a JSON object)")
     return data
+
+
+def check_entry_sizes(path: Path | str, archive: zipfile.ZipFile) -> None:
+    """Refuse a zip with an entry larger, once uncompressed, than its limit.
+
+    The declared size (``ZipInfo.file_size``) is what :mod:`zipfile` decompresses at most,
+    so checking it before reading bounds the memory a crafted zip can take.
+
+    Args:
+        path: the zip's path, for the message.
+        archive: the open zip.
+
+    Raises:
+        ValueError: naming the file, the entry, its size and the limit.
+
+    """
+    for info in archive.infolist():
+        limit = DATA_ENTRY_LIMIT if info.filename == "data" else ENTRY_LIMIT
+        if info.file_size > limit:
+            raise ValueError(
+                f"{path}: its entry {info.filename!r} is {info.file_size} bytes uncompressed, "
+                f"more than the {limit // 2**20} MiB perch_gym reads"
+            )
+
+
+def check_weights(path: Path | str) -> None:
+    """Every ``*.pth`` in the zip must load as plain tensors (``torch.load(weights_only=True)``).
+
+    Raises:
+        ValueError: naming the file and the entry; torch's own message, which
+            suggests ``weights_only=False`` (running the pickle), is not passed on.
+
+    """
+    import io
+    import warnings
+
+    import torch
+
+    with zipfile.ZipFile(path) as archive:
+        check_entry_sizes(path, archive)  # before any entry is read into memory
+        for name in (n for n in archive.namelist() if n.endswith(".pth")):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # torch warns before it refuses
+                    torch.load(io.BytesIO(archive.read(name)), weights_only=True, map_location="cpu")
+            except Exception as error:  # torch raises UnpicklingError, RuntimeError and others
+                raise ValueError(
+                    f"{path}: its {name} is not a plain PyTorch state dict ({type(error).__name__}); "
+                    "perch_gym reads weights only and runs no pickle"
+                ) from None
 
 
 def algorithm_class(algo: str) -> type:
@@ -239,6 +300,8 @@ __all__ = [
     "SB3_ALGORITHMS",
     "algorithm_class",
     "algorithm_in_zip",
+    "check_entry_sizes",
+    "check_weights",
     "load_model",
     "perch_spaces",
     "read_data",

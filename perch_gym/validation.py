@@ -19,9 +19,34 @@ def check_number(name: str, value: Any, lo: float = -math.inf, hi: float = math.
     return number
 
 
+def check_real(name: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """:func:`check_number` for a value given in code: a string or a bool is refused, not converted.
+
+    ``float("90")`` would take a string read from a file for a number; an argument
+    typed as a number should be one.
+    """
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+    return check_number(name, value, lo, hi)
+
+
+def check_integer(name: str, value: Any, lo: int, hi: int) -> int:
+    """Return ``value`` as an int in [lo, hi]; raise ValueError naming ``name`` otherwise (64.5 included)."""
+    message = f"{name} must be an integer in [{lo}, {hi}], got {value!r}"
+    try:
+        number = check_real(name, value, lo, hi)
+    except ValueError:
+        raise ValueError(message) from None
+    if number != int(number):
+        raise ValueError(message)
+    return int(number)
+
+
 def check_vector3(name: str, value: Any, limit: float) -> np.ndarray:
     """Return ``value`` as 3 finite floats within +-limit; raise ValueError naming ``name`` otherwise."""
     try:
+        if np.asarray(value).dtype.kind in "USb":  # text or bools, which float64 would convert
+            raise TypeError
         vector = np.asarray(value, dtype=np.float64).reshape(3)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be 3 numbers, each in [-{limit}, {limit}], got {value!r}") from None

@@ -3,6 +3,8 @@
 import json
 import math
 import shutil
+import zipfile
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -356,3 +358,92 @@ def test_a_bad_cli_value_exits_2_naming_it_before_any_work(tmp_path, capsys, opt
     err = capsys.readouterr().err
     assert f"perch-gym benchmark: error: {option} must be" in err and value in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def _spoilt_copies(folder):
+    """Copies of a shipped policy that each cannot load (or could not fly); name -> the file to name."""
+    from perch_gym.policies import POLICY_DIR
+
+    def copy(stem):
+        shutil.copy(POLICY_DIR / f"{PPO}.zip", folder / f"{stem}.zip")
+        shutil.copy(POLICY_DIR / f"{PPO}.vecnormalize.npz", folder / f"{stem}.vecnormalize.npz")
+        return folder / f"{stem}.zip"
+
+    with open(copy("npy_stats").with_suffix(".vecnormalize.npz"), "wb") as handle:
+        np.save(handle, np.zeros(32))
+    truncated = copy("truncated_stats").with_suffix(".vecnormalize.npz")
+    truncated.write_bytes(truncated.read_bytes()[:1000])
+    copy("unknown_env").with_suffix(".json").write_text(json.dumps({"env_id": "perch_gym/Nowhere-v0"}))
+    copy("evil_action").with_suffix(".json").write_text(json.dumps({"env_kwargs": {"action_type": "evil"}}))
+    with np.load(copy("five_stats").with_suffix(".vecnormalize.npz")) as data:
+        stats = {**data, "obs_mean": np.zeros(5), "obs_var": np.ones(5)}
+    np.savez(folder / "five_stats.vecnormalize.npz", **stats)
+    nested = folder / "nested_data.zip"
+    with zipfile.ZipFile(nested, "w") as archive:
+        archive.writestr("data", "[" * 200_000 + "]" * 200_000)
+    return {
+        "npy_stats": "npy_stats.vecnormalize.npz",
+        "truncated_stats": "truncated_stats.vecnormalize.npz",
+        "unknown_env": "unknown_env.json",
+        "evil_action": "evil_action.json",
+        "five_stats": "five_stats.vecnormalize.npz",
+        "nested_data": "nested_data.zip",
+    }
+
+
+def test_policies_that_cannot_load_or_fly_are_named_and_the_others_are_written(tmp_path, capsys):
+    """Each of these crashed the whole run (TypeError, BadZipFile, NameNotFound, RecursionError)
+    or gave a 0% row and exit 0."""
+    from perch_gym.cli import main
+
+    bad = _spoilt_copies(tmp_path)
+    argv = ["benchmark", "--policies", HOLD_START, *(str(tmp_path / f"{s}.zip") for s in bad)]
+    argv += ["--inclines", "45", "--episodes", "1", "--episode-seconds", "0.5", "--workers", "1"]
+    assert main(argv + ["--no-video", "--out", str(tmp_path / "out")]) == benchmark.EXIT_POLICY_ERROR
+    stderr = capsys.readouterr().err
+    assert "Traceback" not in stderr
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert [r["policy"] for r in results["records"]] == ["HoldStart"]
+    errors = {e["policy"]: e["error"] for e in results["errors"]}
+    assert len(errors) == len(bad)
+    for stem, named in bad.items():
+        assert any(named in error for error in errors.values()), stem
+        assert named in stderr, stem
+
+
+class RaisesInFlight:
+    """A policy that loads and then raises at its first action."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        raise RuntimeError("this policy cannot fly")
+
+
+def test_an_episode_that_raised_shows_in_every_output_and_fails_the_run(tmp_path, capsys):
+    from perch_gym.cli import main
+
+    argv = ["benchmark", "--policies", HOLD_START, "tests.test_benchmark:RaisesInFlight", "--inclines", "0",
+            "--episodes", "1", "--episode-seconds", "0.5", "--workers", "1", "--no-video"]  # fmt: skip
+    assert main(argv + ["--out", str(tmp_path)]) == benchmark.EXIT_POLICY_ERROR
+    console = capsys.readouterr().out
+    for text in (console, (tmp_path / "results.md").read_text(), (tmp_path / "results.csv").read_text()):
+        assert "this policy cannot fly" in text
+    rows = (tmp_path / "results.csv").read_text().splitlines()
+    assert rows[0].endswith(",errors") and rows[1].endswith(",")  # HoldStart flew without one
+
+
+def test_resume_flies_again_a_cache_entry_that_does_not_validate(tmp_path):
+    config = small_config(tmp_path, policies=(HOLD_START,), inclines=(0.0,), episodes=2, wind=False)
+    first = run_benchmark(config, progress=False)
+    files = sorted((tmp_path / "episodes").glob("*.json"))
+    assert first.computed == 2 and len(files) == 2
+    for spoilt in ({"result": None}, {"result": {"bogus": 1}}, {"error": "boom"}):
+        episode = json.loads(files[0].read_text())
+        files[0].write_text(json.dumps({**episode, **spoilt}))
+        resumed = run_benchmark(replace(config, resume=True), progress=False)
+        assert (resumed.computed, resumed.cached) == (1, 1), spoilt
+        assert without_timings(resumed.results["records"]) == without_timings(first.results["records"])
+    files[1].write_text(json.dumps([1, 2]))  # JSON, but not an episode
+    assert run_benchmark(replace(config, resume=True), progress=False).computed == 1

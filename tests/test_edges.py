@@ -79,7 +79,7 @@ def test_start_distance_accepts_exactly_the_range_it_states(randomize):
         (["perf", "--steps", "0"], "--steps"),
         (["train", "--n-envs", "0"], "--n-envs"),
         (["train", "--env-kwargs", "{not json"], "--env-kwargs"),
-        (["imitate", "--rounds", "-1"], "rounds"),
+        (["imitate", "--rounds", "-1"], "--rounds"),
     ],
 )
 def test_a_refused_value_prints_its_message_and_exits_2_without_a_traceback(tmp_path, capsys, argv, option):
@@ -89,3 +89,48 @@ def test_a_refused_value_prints_its_message_and_exits_2_without_a_traceback(tmp_
     err = capsys.readouterr().err
     assert f"perch-gym {argv[0]}: error: {option} must be" in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"incline_deg": "90"}, r"incline_deg must be a number in \[0.0, 180.0\], got '90'"),
+        ({"plane_yaw_deg": "0"}, r"plane_yaw_deg must be a number in \[-360.0, 360.0\], got '0'"),
+        ({"height": "480"}, r"height must be an integer in \[16, 4096\], got '480'"),
+        ({"width": 64.5}, r"width must be an integer in \[16, 4096\], got 64.5"),
+        ({"vehicle": {"mass_kg": "1"}}, r"vehicle\['mass_kg'\] must be a number in \[0.2, 5.0\], got '1'"),
+        ({"vehicle": {"pad_friction": True}}, r"vehicle\['pad_friction'\] must be a number"),
+        ({"start_distance": "1.0"}, r"start_distance must be a number"),
+        ({"plane_offset": ("0", "0", "0")}, r"plane_offset must be 3 numbers, each in \[-2.0, 2.0\]"),
+        (
+            {"render_mode": 1},
+            r"render_mode must be one of \['human', 'rgb_array', 'depth_array'\] or None, got 1",
+        ),
+    ],
+)
+def test_an_env_argument_of_the_wrong_type_is_refused_naming_it(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("perch_gym/PerchCeiling-v0", **kwargs)
+
+
+def test_integral_sizes_and_collected_frames_are_still_accepted():
+    env = gym.make("perch_gym/PerchCeiling-v0", render_mode="rgb_array_list", width=64.0, height=48)
+    assert (env.unwrapped.width, env.unwrapped.height) == (64, 48)
+    assert type(env.unwrapped.width) is int and env.unwrapped.render_mode == "rgb_array"
+    env.close()
+
+
+@pytest.mark.parametrize("name, least", [("torque_to_thrust", 0.001), ("reverse_thrust_ratio", 0.1)])
+def test_vehicle_ranges_exclude_the_zero_that_divided_by_zero_and_their_least_value_flies(name, least):
+    # 0 was allowed and raised ZeroDivisionError: at construction (no shaft power to calibrate the
+    # efficiency on) and at the first reversed step (no reverse thrust to allocate).
+    import numpy as np
+
+    with pytest.raises(ValueError, match=rf"vehicle\['{name}'\] must be in \[{least}, .*\], got 0.0"):
+        gym.make("perch_gym/PerchCeiling-v0", vehicle={name: 0.0})
+    env = gym.make("perch_gym/PerchCeiling-v0", vehicle={name: least})
+    env.reset(seed=0)
+    for _ in range(20):  # a reversed collective: the case that divided by zero
+        obs, *_ = env.step(np.array([-1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+    assert np.all(np.isfinite(obs))
+    env.close()

@@ -208,3 +208,94 @@ def test_a_tqc_model_loads_without_pickles_and_acts_as_sb3_loads_it(tmp_path, us
         safe.predict(observations, deterministic=True)[0],
         pickled.predict(observations, deterministic=True)[0],
     )
+
+
+def _edit_stats(path: Path, **changes) -> None:
+    """Rewrite a statistics file with some fields replaced."""
+    with np.load(path) as data:
+        fields = {name: data[name] for name in data.files}
+    np.savez(path, **{**fields, **{k: np.asarray(v) for k, v in changes.items()}})
+
+
+def _nested_data(zip_path: Path) -> None:
+    """400 KB of nested JSON lists as the zip's data entry (deeper than Python's parser recurses)."""
+    with zipfile.ZipFile(zip_path) as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    entries["data"] = b"[" * 200_000 + b"]" * 200_000
+    with zipfile.ZipFile(zip_path, "w") as archive:
+        for name, content in entries.items():
+            archive.writestr(name, content)
+
+
+def _npy_as_npz(zip_path: Path) -> None:
+    """A plain ``.npy`` array under the statistics' name."""
+    with open(zip_path.with_suffix(".vecnormalize.npz"), "wb") as handle:
+        np.save(handle, np.zeros(32))
+
+
+# Each: what is done to a copy of a shipped policy, and the error that must name the file.
+BAD_FILES = {
+    "npy_as_npz": (
+        _npy_as_npz,
+        r"ppo_mine\.vecnormalize\.npz is not a perch_gym normalisation file",
+    ),
+    "truncated_npz": (
+        lambda z: z.with_suffix(".vecnormalize.npz").write_bytes(
+            z.with_suffix(".vecnormalize.npz").read_bytes()[:1000]
+        ),
+        r"ppo_mine\.vecnormalize\.npz is not a perch_gym normalisation file",
+    ),
+    "unknown_env_id": (
+        lambda z: z.with_suffix(".json").write_text(json.dumps({"env_id": "perch_gym/Nowhere-v0"})),
+        r"ppo_mine\.json: its env_id 'perch_gym/Nowhere-v0' is not a registered Gymnasium id",
+    ),
+    "nested_json_data": (_nested_data, r"ppo_mine\.zip is not an SB3 model zip \(its data entry is nested"),
+    "evil_action_type": (
+        lambda z: z.with_suffix(".json").write_text(json.dumps({"env_kwargs": {"action_type": "evil"}})),
+        r"ppo_mine\.json: its action_type must be one of \('rates', 'attitude', 'motors'\), got 'evil'",
+    ),
+    "dqn_card": (
+        lambda z: z.with_suffix(".json").write_text(json.dumps({"algorithm": "dqn"})),
+        r"ppo_mine\.json: its algorithm 'dqn' is not an algorithm perch_gym loads",
+    ),
+    "five_statistics": (
+        lambda z: _edit_stats(z.with_suffix(".vecnormalize.npz"), obs_mean=np.zeros(5), obs_var=np.ones(5)),
+        r"ppo_mine\.vecnormalize\.npz: the statistics are of 5 observations, perch_gym's observation has 32",
+    ),
+    "nan_epsilon": (
+        lambda z: _edit_stats(z.with_suffix(".vecnormalize.npz"), epsilon=np.nan),
+        r"ppo_mine\.vecnormalize\.npz: epsilon must be in \[0.0, 1.0\], got nan",
+    ),
+    "nan_clip_obs": (
+        lambda z: _edit_stats(z.with_suffix(".vecnormalize.npz"), clip_obs=np.nan),
+        r"ppo_mine\.vecnormalize\.npz: clip_obs must be > 0 \(inf: no clipping\), got nan",
+    ),
+    "array_count": (
+        lambda z: _edit_stats(z.with_suffix(".vecnormalize.npz"), obs_count=np.ones(3)),
+        r"ppo_mine\.vecnormalize\.npz: obs_count must be a single value, got an array of shape \(3,\)",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_a_file_that_cannot_load_or_cannot_fly_is_a_value_error_naming_it(tmp_path, case):
+    """Each was a TypeError, BadZipFile, NameNotFound or RecursionError, or loaded and flew 0%."""
+    spoil, message = BAD_FILES[case]
+    zip_path = _copy_policy("ppo_PerchCeiling-v0", tmp_path, "ppo_mine")
+    spoil(zip_path)
+    with pytest.raises(ValueError, match=message):
+        load_policy(zip_path)
+
+
+def test_a_zip_entry_larger_than_its_limit_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    from perch_gym import sb3_zip
+
+    zip_path = _copy_policy("ppo_PerchCeiling-v0", tmp_path, "ppo_mine")
+    huge = tmp_path / "ppo_huge.zip"  # 65 MiB of zeros, deflated to ~64 KB
+    with zipfile.ZipFile(huge, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("data", b" " * (sb3_zip.DATA_ENTRY_LIMIT + 1))
+    with pytest.raises(ValueError, match=r"ppo_huge\.zip: its entry 'data' is 67108865 bytes .* 64 MiB"):
+        load_policy(huge)
+    monkeypatch.setattr(sb3_zip, "ENTRY_LIMIT", 50_000)  # below policy.pth's 56,572 bytes
+    with pytest.raises(ValueError, match=r"ppo_mine\.zip: its entry 'policy\.pth' is 56572 bytes"):
+        load_policy(zip_path)

@@ -109,6 +109,7 @@ def build_results(config: Any, outcome: Any) -> dict[str, Any]:
             {"policy": p.name, "reason": p.unavailable} for p in outcome.policies if p.unavailable
         ],
         "errors": [{"policy": p.name, "error": p.error} for p in outcome.policies if p.error],
+        "video_errors": _video_errors(outcome.episodes),
         "records": records,
         "aggregates": across_inclines(nominal, runnable, [float(a) for a in config.inclines], config.seed),
         "generalisation": generalisation_matrix(
@@ -135,9 +136,27 @@ def _rate(record: dict[str, Any]) -> str:
     return f"{record['successes']}/{record['episodes']} ({100 * low:.0f}-{100 * high:.0f}%)"
 
 
+def _video_errors(episodes: list[dict[str, Any]]) -> list[dict[str, str]]:
+    """Each policy whose video could not be made, with why (no working OpenGL, most often)."""
+    return [
+        {"policy": e["task"]["policy"], "error": e["error"]}
+        for e in episodes
+        if e["task"]["kind"] == "video" and e.get("error")
+    ]
+
+
+def episode_errors(records: list[dict[str, Any]]) -> list[str]:
+    """One line per cell in which episodes raised: they count as failed, and the run exits non-zero."""
+    cells = [r for r in records if r.get("errors")]
+    return [f"{r['policy']} at {r['incline_deg']:g} deg, {r['condition']}: ERROR in episodes: "
+            + "; ".join(r["errors"]) for r in cells]  # fmt: skip
+
+
 def _notes(results: dict[str, Any]) -> list[str]:
     lines = [f"{u['policy']}: not available ({u['reason']})" for u in results["unavailable"]]
     lines += [f"{e['policy']}: ERROR {e['error']}" for e in results["errors"]]
+    lines += episode_errors(results["records"])
+    lines += [f"{e['policy']}: no video ({e['error']})" for e in results.get("video_errors", [])]
     return lines
 
 
@@ -251,7 +270,7 @@ def csv_report(records: list[dict[str, Any]]) -> str:
         "ci95_low",
         "ci95_high",
     ]
-    writer.writerow(header + [f"{m}_{s}" for m in CSV_METRICS for s in ("mean", "n")])
+    writer.writerow(header + [f"{m}_{s}" for m in CSV_METRICS for s in ("mean", "n")] + ["errors"])
     for r in records:
         row = [
             r["policy"],
@@ -265,7 +284,7 @@ def csv_report(records: list[dict[str, Any]]) -> str:
         for m in CSV_METRICS:
             summary = r["metrics"].get(m, {"mean": None, "n": 0})
             row += ["" if summary["mean"] is None else summary["mean"], summary["n"]]
-        writer.writerow(row)
+        writer.writerow(row + ["; ".join(r.get("errors", []))])
     return buffer.getvalue()
 
 

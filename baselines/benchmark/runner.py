@@ -27,6 +27,7 @@ from typing import Any
 
 from perch_gym.atomic_files import write_json_atomic
 from perch_gym.baselines.benchmark import gust
+from perch_gym.baselines.benchmark.aggregate import NOMINAL_METRICS
 from perch_gym.baselines.benchmark.backends import BACKENDS, run_tasks
 from perch_gym.baselines.benchmark.batches import new_profile
 from perch_gym.baselines.benchmark.episodes import (
@@ -130,8 +131,11 @@ def _resolve_file(name: str) -> PolicyEntry:
     try:
         path = policy_files(name)
         policy = load_policy(path)
-    except (FileNotFoundError, ValueError) as error:
+    except (FileNotFoundError, ValueError) as error:  # the message names the file
         entry.error = str(error)
+        return entry
+    except Exception as error:  # a failure the loader did not foresee: still this policy's alone
+        entry.error = f"{name}: cannot be loaded ({type(error).__name__}: {error})"
         return entry
     entry.source = str(path)
     entry.name = path.stem if name.endswith(".zip") or os.sep in name else name
@@ -231,16 +235,46 @@ def cache_path(out: Path, task: EpisodeTask, digests: dict[str, str]) -> Path:
 
 
 def _cached(path: Path, task: EpisodeTask) -> dict[str, Any] | None:
-    """A complete cached episode, or None (missing, unreadable or a video whose file is gone)."""
+    """A complete cached episode, or None (missing, unreadable, not valid, or a video whose file is gone)."""
     try:
         episode = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if episode.get("task") != json.loads(json.dumps(task.as_dict())) or "result" not in episode:
+    if not (isinstance(episode, dict) and episode.get("task") == json.loads(json.dumps(task.as_dict()))):
         return None
+    if episode.get("error") is not None or not _valid_result(episode.get("result"), task.kind):
+        return None  # only a completed episode is written; anything else is flown again
     if task.kind == "video" and not Path(task.video_path).is_file():
         return None
     return episode
+
+
+# The values each kind of result must hold for the report: flags (bool) and numbers (or None).
+_RESULT_FLAGS = {
+    "nominal": ("success", "crashed"),
+    "gust": ("perched", "held"),
+    "hover": ("held",),
+    "video": ("success",),
+}
+_RESULT_NUMBERS = {
+    "nominal": (*NOMINAL_METRICS, "compute_ms_per_step"),
+    "gust": ("rmse_m", "compute_ms_per_step"),
+    "hover": ("rmse_m", "compute_ms_per_step"),
+    "video": ("frames",),
+}
+
+
+def _valid_result(result: Any, kind: str) -> bool:
+    """Whether a cached ``result`` holds every flag and number the report reads for ``kind``."""
+    if not isinstance(result, dict) or kind not in _RESULT_FLAGS:
+        return False
+    if not all(isinstance(result.get(name), bool) for name in _RESULT_FLAGS[kind]):
+        return False
+    for name in _RESULT_NUMBERS[kind]:
+        value = result.get(name, "missing")
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            return False
+    return kind != "video" or isinstance(result.get("video"), str)
 
 
 @dataclass
@@ -274,7 +308,7 @@ def run_benchmark(config: BenchmarkConfig, progress: bool = True) -> RunOutcome:
     outcome = RunOutcome(policies=resolve_policies(config.policies))
     for entry in outcome.policies:
         if entry.error:
-            print(f"benchmark: policy {entry.name}: {entry.error}", file=sys.stderr)
+            print(f"perch-gym benchmark: error: policy {entry.name}: {entry.error}", file=sys.stderr)
     digests = {p.name: p.digest for p in outcome.policies}
     todo = []
     for task in build_tasks(config, outcome.policies):
@@ -393,7 +427,10 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the benchmark from parsed options; print the tables; 2 if a policy could not be loaded."""
+    """Run the benchmark from parsed options; print the tables; 2 if a policy could not be loaded or flown.
+
+    A video that could not be made (no working OpenGL) is a note, not a failure.
+    """
     from perch_gym.baselines.benchmark.report import console_summary, profile_summary
 
     outcome = run_benchmark(config_from_args(args), progress=sys.stderr.isatty())
@@ -402,4 +439,7 @@ def main(args: argparse.Namespace) -> int:
         print(profile_summary(outcome.results))
     for path in outcome.paths:
         print(f"wrote {path}")
-    return EXIT_POLICY_ERROR if outcome.policy_errors else 0
+    from perch_gym.baselines.benchmark.report import episode_errors
+
+    failed = outcome.policy_errors or episode_errors(outcome.results["records"])
+    return EXIT_POLICY_ERROR if failed else 0

@@ -17,7 +17,7 @@ import numpy as np
 
 from perch_gym.params import TurbulenceParams
 from perch_gym.physics.wind import WindSeries, wind_vector
-from perch_gym.validation import check_number
+from perch_gym.validation import check_real
 
 TURBULENCE_MODELS = ("none", "dryden")
 INTENSITY_RANGE = (0.0, 1.0)  # sigma_u / wind_speed; jets and severe weather stay below ~0.3
@@ -50,8 +50,8 @@ class EpisodeWind:
     ) -> None:
         if turbulence not in TURBULENCE_MODELS:
             raise ValueError(f"turbulence must be one of {TURBULENCE_MODELS}, got {turbulence!r}")
-        intensity = check_number("turbulence_intensity", intensity, *INTENSITY_RANGE)
-        length_m = check_number("turbulence_length_m", length_m, *LENGTH_RANGE_M)
+        intensity = check_real("turbulence_intensity", intensity, *INTENSITY_RANGE)
+        length_m = check_real("turbulence_length_m", length_m, *LENGTH_RANGE_M)
         if turbulence != "none" and speed_m_s <= 0.0:
             raise ValueError(
                 f"turbulence={turbulence!r} needs wind_speed > 0 (the mean wind carries the turbulence past "

@@ -33,7 +33,7 @@ from perch_gym.params import (
     check_override,
 )
 from perch_gym.sim import MIN_START_HEIGHT_M, QuadSim, compute_n_substeps
-from perch_gym.validation import check_bool, check_number, check_vector3
+from perch_gym.validation import check_bool, check_integer, check_real, check_vector3
 
 __all__ = ["OBS_SIZE", "OBS_SLICES", "PerchEnv"]
 
@@ -125,12 +125,12 @@ class PerchEnv(gym.Env):
         **task_overrides: Any,
     ) -> None:
         self._incline_range = _check_incline(incline_deg)
-        self.plane_yaw_deg = check_number("plane_yaw_deg", plane_yaw_deg, -360.0, 360.0)
+        self.plane_yaw_deg = check_real("plane_yaw_deg", plane_yaw_deg, -360.0, 360.0)
         self.plane_offset = check_vector3("plane_offset", plane_offset, 2.0)
         self._action_index = control.action_index(action_type)
         self.action_type = action_type
-        wind_speed = check_number("wind_speed", wind_speed, 0.0, 20.0)
-        wind_dir_deg = check_number("wind_dir_deg", wind_dir_deg, -360.0, 360.0)
+        wind_speed = check_real("wind_speed", wind_speed, 0.0, 20.0)
+        wind_dir_deg = check_real("wind_dir_deg", wind_dir_deg, -360.0, 360.0)
         self.randomize = check_bool("randomize", randomize)
         if self.randomize and self.plane_yaw_deg != 0.0:
             warnings.warn(
@@ -164,11 +164,9 @@ class PerchEnv(gym.Env):
             turbulence_length_m,
             self.config.control_dt,
         )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
-        self.render_mode = render_mode
-        self.width = int(check_number("width", width, 16, 4096))
-        self.height = int(check_number("height", height, 16, 4096))
+        self.render_mode = check_render_mode(render_mode)
+        self.width = check_integer("width", width, 16, 4096)
+        self.height = check_integer("height", height, 16, 4096)
         self.ranges = RandomizationRanges()
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
 
@@ -463,12 +461,36 @@ def _clip_finite(action: np.ndarray, out: np.ndarray) -> bool:
     return True
 
 
+def check_render_mode(render_mode: Any) -> str | None:
+    """``render_mode`` if it is None or one of :data:`RENDER_MODES`; else ValueError naming it."""
+    if render_mode is not None and not (isinstance(render_mode, str) and render_mode in RENDER_MODES):
+        raise ValueError(f"render_mode must be one of {list(RENDER_MODES)} or None, got {render_mode!r}")
+    return render_mode
+
+
+def make_perch_env(**kwargs: Any) -> PerchEnv:
+    """``gym.make``'s entry point: :class:`PerchEnv`, ``render_mode`` checked first.
+
+    Gymnasium's ``make`` reads the entry point's ``render_modes`` and calls
+    ``render_mode.endswith`` on a mode not among them (AttributeError for ``1``); a
+    function has no such metadata, so the env's own check answers. ``"rgb_array_list"``
+    keeps its meaning: the frames of an episode, collected by ``RenderCollection``.
+    """
+    render_mode = kwargs.get("render_mode")
+    if isinstance(render_mode, str) and render_mode.endswith("_list"):
+        from gymnasium.wrappers import RenderCollection
+
+        check_render_mode(render_mode[: -len("_list")])
+        return RenderCollection(PerchEnv(**{**kwargs, "render_mode": render_mode[: -len("_list")]}))
+    return PerchEnv(**kwargs)
+
+
 def _check_incline(value: Any) -> tuple[float, float]:
     if isinstance(value, (tuple, list)) and len(value) == 2:
-        lo = check_number("incline_deg", value[0], 0.0, 180.0)
-        hi = check_number("incline_deg", value[1], 0.0, 180.0)
+        lo = check_real("incline_deg", value[0], 0.0, 180.0)
+        hi = check_real("incline_deg", value[1], 0.0, 180.0)
         if lo > hi:
             raise ValueError(f"incline_deg range must have lo <= hi, got {value!r}")
         return lo, hi
-    angle = check_number("incline_deg", value, 0.0, 180.0)
+    angle = check_real("incline_deg", value, 0.0, 180.0)
     return angle, angle

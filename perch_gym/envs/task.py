@@ -16,7 +16,7 @@ import numpy as np
 
 from perch_gym._jit import jit, records
 from perch_gym.kernel import STATE_COS_TILT, STATE_POSITION, STATE_VELOCITY
-from perch_gym.validation import check_number
+from perch_gym.validation import check_real
 
 REWARD_TERMS = ("progress", "alignment", "contact", "perched", "power", "crash")
 
@@ -103,7 +103,7 @@ def term_bounds(dt: float) -> dict[str, tuple[float, float]]:
 
 def check_task_value(name: str, value: float) -> float:
     """Validate one TaskConfig override; raise ValueError naming the allowed range."""
-    return check_number(name, value, *_RANGES[name])
+    return check_real(name, value, *_RANGES[name])
 
 
 @jit
