@@ -80,6 +80,38 @@ def write_csv_atomic(path: Path | str, columns: Sequence[str], rows: Sequence[Se
     return write_text_atomic(path, text.getvalue())
 
 
+def staging_folder(parent: Path | str, prefix: str) -> Path:
+    """A new hidden folder ``<prefix><pid>-<random>`` in ``parent`` to write into before a rename.
+
+    The process id in its name lets :func:`remove_abandoned_staging` tell a
+    folder left by a killed process from one that a live process still fills.
+    """
+    return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=parent))
+
+
+def remove_abandoned_staging(parent: Path | str, prefix: str) -> list[Path]:
+    """Remove the staging folders in ``parent`` whose process has ended (killed mid-write); return them."""
+    import shutil
+
+    removed = []
+    for folder in Path(parent).glob(f"{prefix}*"):
+        pid = folder.name[len(prefix) :].split("-", 1)[0]
+        if folder.is_dir() and (not pid.isdigit() or not _alive(int(pid))):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
 def markdown_table(headers: list[str], rows: list[list[Any]]) -> str:
     """A GitHub Markdown table; floats shown with 4 significant digits."""
 

@@ -26,10 +26,13 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose
 
-from perch_gym.validation import UsageError, check_option  # noqa: E402  (after MUJOCO_GL)
+from perch_gym.cli_checks import HelpFormatter, check_file, check_out, check_seed  # noqa: E402  (after MUJOCO_GL)
+from perch_gym.envs.rendering import RenderingUnavailable  # noqa: E402
+from perch_gym.validation import UsageError, check_option  # noqa: E402
 
 
 def _progress(total: int, desc: str):
@@ -49,6 +52,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     check_option("--incline", args.incline, 0.0, 180.0)
     check_option("--seconds", args.seconds, 0.1, 600.0)
+    check_seed(args.seed)
     _check_size(args)
     video = Path(args.video) if args.video else None
     with _progress(demo.demo_steps(args.seconds), f"demo {args.incline:.0f} deg") as bar:
@@ -194,6 +198,9 @@ def cmd_curves(args: argparse.Namespace) -> int:
     """Plot the learning curves of training runs."""
     from perch_gym.train.curves import plot_curves
 
+    for run in args.runs:
+        if not (Path(run) / "progress.csv").is_file():
+            raise UsageError(f"{run} holds no progress.csv: not a perch-gym train or imitate run folder")
     path = plot_curves([Path(r) for r in args.runs], Path(args.out) / "curves.png")
     print(f"wrote {path}")
     return 0
@@ -203,6 +210,8 @@ def cmd_convert_normalisation(args: argparse.Namespace) -> int:
     """Write ``<stem>.vecnormalize.npz`` beside each ``.vecnormalize.pkl`` (unpickling them)."""
     from perch_gym.normalisation import convert_pickle
 
+    for pkl in args.files:
+        check_file("convert-normalisation", pkl)
     for pkl in args.files:
         print(f"wrote {convert_pickle(pkl)} (the same numbers as {pkl})")
     return 0
@@ -222,9 +231,21 @@ def _add_benchmark_arguments(parser: argparse.ArgumentParser) -> None:
     add_arguments(parser)
 
 
+def _plain(text: str) -> str:
+    """A docstring's text for the terminal: without its reStructuredText markup."""
+    import re
+
+    return re.sub(r":\w+:`~?([^`]+)`", r"\1", text).replace("``", "")
+
+
+def _command(sub: Any, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+    """A subcommand's parser, whose ``--help`` shows each option's default."""
+    return sub.add_parser(name, formatter_class=HelpFormatter, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``perch-gym``."""
-    parser = argparse.ArgumentParser(prog="perch-gym", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="perch-gym", description=_plain(__doc__.split("\n\n")[0]))
     sub = parser.add_subparsers(dest="command", required=True)
     _add_evaluation_commands(sub)
     _add_tool_commands(sub)
@@ -234,13 +255,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_evaluation_commands(sub) -> None:
     """benchmark, reproduce, dataset: flying the policies and recording what happened."""
-    benchmark = sub.add_parser(
+    benchmark = _command(sub,
         "benchmark", help="scripted and SB3 policies at every incline, nominal and under the gust"
     )
     _add_benchmark_arguments(benchmark)
     benchmark.set_defaults(func=cmd_benchmark)
 
-    reproduce = sub.add_parser(
+    reproduce = _command(sub,
         "reproduce",
         help="the paper's experiments (Figs. 5, 6, 8, 9, 11 and its numbers) with the scripted pipeline",
     )
@@ -249,7 +270,7 @@ def _add_evaluation_commands(sub) -> None:
     add_reproduce_arguments(reproduce)
     reproduce.set_defaults(func=cmd_reproduce)
 
-    dataset = sub.add_parser("dataset", help="the scripted pipeline's perches as a Minari dataset")
+    dataset = _command(sub, "dataset", help="the scripted pipeline's perches as a Minari dataset")
     from perch_gym.baselines.benchmark.dataset import add_arguments as add_dataset_arguments
 
     add_dataset_arguments(dataset)
@@ -258,19 +279,19 @@ def _add_evaluation_commands(sub) -> None:
 
 def _add_tool_commands(sub) -> None:
     """demo, perf, plan, calibrate, design, scenes: the simulator's tools."""
-    demo = sub.add_parser("demo", help="fly the hover/approach demo, optionally to a video")
+    demo = _command(sub, "demo", help="fly the hover/approach demo, optionally to a video")
     demo.add_argument(
         "--incline", type=float, default=0.0, help="board incline, deg (0 ceiling .. 180 ground)"
     )
     demo.add_argument("--seconds", type=float, default=6.0, help="how long to fly, s")
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--seed", type=int, default=0, help="reset seed of the episode")
     demo.add_argument("--video", default=None, help="write an MP4 here (e.g. out.mp4)")
     demo.add_argument("--width", type=int, default=640, help="video width, px")
     demo.add_argument("--height", type=int, default=480, help="video height, px")
     demo.add_argument("--out", default="out/demo", help="folder for demo.json/.md/.png")
     demo.set_defaults(func=cmd_demo)
 
-    perf = sub.add_parser("perf", help="env/sim/raw-physics throughput and MINCO planning times")
+    perf = _command(sub, "perf", help="env/sim/raw-physics throughput and MINCO planning times")
     perf.add_argument("--steps", type=int, default=5000, help="timed steps per measurement")
     perf.add_argument("--repeats", type=int, default=3, help="best of this many timings")
     perf.add_argument("--plan-repeats", type=int, default=20, help="MINCO planning repeats per case")
@@ -279,14 +300,14 @@ def _add_tool_commands(sub) -> None:
         action="store_true",
         help="also time training under each thread setting, idle and beside a busy core (about 6 min)",
     )
-    perf.add_argument("--out", default="out/perf")
+    perf.add_argument("--out", default="out/perf", help="folder for perf.json, perf.md and perf.png")
     perf.set_defaults(func=cmd_perf)
 
-    plan = sub.add_parser("plan", help="plot MINCO perching trajectories for the 90/45/135 deg planes")
-    plan.add_argument("--out", default="out/plan")
+    plan = _command(sub, "plan", help="plot MINCO perching trajectories for the 90/45/135 deg planes")
+    plan.add_argument("--out", default="out/plan", help="folder for the plans' plots")
     plan.set_defaults(func=cmd_plan)
 
-    calibrate = sub.add_parser(
+    calibrate = _command(sub,
         "calibrate", help="fit ESC curve, guard gap/a0, no-load loss, pad friction to perching measurements"
     )
     calibrate.add_argument(
@@ -307,7 +328,7 @@ def _add_tool_commands(sub) -> None:
     calibrate.add_argument("--out", default="out/calibrate", help="folder for calibration.json/.md/.png")
     calibrate.set_defaults(func=cmd_calibrate)
 
-    design = sub.add_parser(
+    design = _command(sub,
         "design", help="the guard-gap design study: power saved and clearance left, per gap and incline"
     )
     design.add_argument(
@@ -325,31 +346,31 @@ def _add_tool_commands(sub) -> None:
     design.add_argument("--out", default="out/design", help="folder for design.json/.md/.png")
     design.set_defaults(func=cmd_design)
 
-    scenes = sub.add_parser("scenes", help="render the ceiling, wall and ground scenes to PNG")
-    scenes.add_argument("--out", default="docs")
-    scenes.add_argument("--width", type=int, default=640)
-    scenes.add_argument("--height", type=int, default=480)
+    scenes = _command(sub, "scenes", help="render the ceiling, wall and ground scenes to PNG")
+    scenes.add_argument("--out", default="out/scenes", help="folder for the scene pictures")
+    scenes.add_argument("--width", type=int, default=640, help="picture width, px")
+    scenes.add_argument("--height", type=int, default=480, help="picture height, px")
     scenes.set_defaults(func=cmd_scenes)
 
 
 def _add_training_commands(sub) -> None:
     """train, imitate, curves, convert-normalisation."""
-    train = sub.add_parser("train", help="train an SB3 policy on a perch_gym id (checkpoints, --resume)")
+    train = _command(sub, "train", help="train an SB3 policy on a perch_gym id (checkpoints, --resume)")
     _add_train_arguments(train)
     train.set_defaults(func=cmd_train)
 
-    imitate = sub.add_parser("imitate", help="DAgger from the scripted pipeline into a PPO policy (--resume)")
+    imitate = _command(sub, "imitate", help="DAgger from the scripted pipeline into a PPO policy (--resume)")
     from perch_gym.train.imitation import build_parser as build_imitation_parser
 
     build_imitation_parser(imitate)
     imitate.set_defaults(func=cmd_imitate)
 
-    curves = sub.add_parser("curves", help="plot success rate and return against steps and wall-clock")
+    curves = _command(sub, "curves", help="plot success rate and return against steps and wall-clock")
     curves.add_argument("runs", nargs="+", help="training run folders (their progress.csv)")
     curves.add_argument("--out", default="out/curves", help="folder for curves.png")
     curves.set_defaults(func=cmd_curves)
 
-    convert = sub.add_parser(
+    convert = _command(sub,
         "convert-normalisation",
         help="SB3 .vecnormalize.pkl files you made -> the .vecnormalize.npz perch_gym reads (unpickles them)",
     )
@@ -366,14 +387,20 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``perch-gym`` console script.
 
     A value refused before the work starts (:class:`~perch_gym.validation.UsageError`)
-    prints its message and exits with status 2, without a traceback.
+    prints its message and exits with status 2, without a traceback; ``--out`` is
+    checked for every subcommand before its work starts.
     """
     args = build_parser().parse_args(argv)
     try:
+        if hasattr(args, "out"):
+            check_out(args.out)  # before any work: a file, an empty path or no write access
         return args.func(args)
     except UsageError as error:
         print(f"perch-gym {args.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
+    except RenderingUnavailable as error:  # a machine matter, not a bad argument: exit 1
+        print(f"perch-gym {args.command}: error: {error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -7,12 +7,27 @@ action noise, the spaces), so both sides share this one reader.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
+from perch_gym.params import package_folder
+
+# The shipped hyperparameter files (train/hyperparams/, installed as perch_gym.train.hyperparams).
+HYPERPARAMS_DIR = package_folder("train", "hyperparams")
 # rl-zoo3's keys that are not arguments of the algorithm itself.
 RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std")
+
+
+def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
+    """The rl-zoo3-format block for ``env_id`` in ``hyperparams/<algo>.yml`` (or ``path``)."""
+    path = path or HYPERPARAMS_DIR / f"{algo}.yml"
+    blocks = yaml.safe_load(Path(path).read_text())
+    if env_id not in blocks:
+        raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(blocks)}")
+    return dict(blocks[env_id])
 
 
 def algorithm_kwargs(algo: str, hyperparams: dict[str, Any], n_actions: int) -> dict[str, Any]:
@@ -80,4 +95,11 @@ def perch_spaces() -> tuple[Any, Any]:
     return observation, gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
 
 
-__all__ = ["RUN_KEYS", "algorithm_kwargs", "parse_policy_kwargs", "perch_spaces"]
+__all__ = [
+    "HYPERPARAMS_DIR",
+    "RUN_KEYS",
+    "algorithm_kwargs",
+    "load_hyperparams",
+    "parse_policy_kwargs",
+    "perch_spaces",
+]

@@ -119,9 +119,10 @@ def test_resume_skips_a_checkpoint_cut_short_and_keeps_the_statistics(tmp_path, 
     data = (last / "model.zip").read_bytes()
     (last / "model.zip").write_bytes(data[: len(data) // 2])  # the latest zip truncated
     (before / "model.vecnormalize.npz").unlink()  # the one before: its zip without its statistics
-    # a run killed while writing a checkpoint leaves only a hidden temporary folder
-    (out / "checkpoints" / ".step_640.tmpxyz").mkdir()
-    (out / "checkpoints" / ".step_640.tmpxyz" / "model.zip").write_bytes(data)
+    # a run killed while writing a checkpoint leaves only a hidden staging folder (its pid ended)
+    abandoned = out / "checkpoints" / ".staging-999999999-xyz"
+    abandoned.mkdir()
+    (abandoned / "model.zip").write_bytes(data)
     assert latest_checkpoint(out).name == "step_256"
     reported = capsys.readouterr().err
     assert "step_512 is incomplete (model.zip is not the file that was written" in reported
@@ -130,6 +131,8 @@ def test_resume_skips_a_checkpoint_cut_short_and_keeps_the_statistics(tmp_path, 
     at_256 = Normalisation.load(out / "checkpoints" / "step_256" / "model.vecnormalize.npz")
     card = train(build_parser().parse_args(["--out", str(out), "--resume", "--timesteps", "640"]))
     assert card["timesteps"] == 640
+    assert not abandoned.exists()  # removed at the next checkpoint; nothing else hidden is left
+    assert [p.name for p in (out / "checkpoints").iterdir() if p.name.startswith(".")] == []
     final = Normalisation.load(out / "model.vecnormalize.npz")
     # Statistics carried on from step 256: 384 steps of 2 vehicles, plus the 2 observations of the reset.
     assert final.obs_count == pytest.approx(at_256.obs_count + 384 + 2, abs=1e-9)
@@ -167,3 +170,30 @@ def test_resume_with_nothing_to_resume_exits_2_saying_so(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "nothing to resume in" in err and str(empty) in err and "Traceback" not in err
     assert list(empty.iterdir()) == []  # nothing started
+
+
+def test_an_off_policy_buffer_and_its_random_state_come_back_on_resume(tmp_path):
+    import stable_baselines3 as sb3
+
+    from perch_gym.sb3 import make_perch_vec_env
+    from perch_gym.train.replay_files import load_replay_buffer, replay_path, save_replay_buffer
+
+    def sac():
+        venv = make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0, action_type="attitude")
+        return sb3.SAC("MlpPolicy", venv, learning_starts=50, batch_size=16, buffer_size=1000, seed=0)
+
+    model = sac()
+    model.learn(300)
+    save_replay_buffer(tmp_path, 300, model, keep_from=0)
+    expected_draws = np.random.randint(0, 10**9, size=5)  # what sampling would draw next
+    fresh = sac()
+    assert load_replay_buffer(tmp_path, 300, fresh)
+    saved, loaded = model.replay_buffer, fresh.replay_buffer
+    assert (loaded.pos, loaded.full) == (saved.pos, saved.full) == (150, False)
+    np.testing.assert_array_equal(loaded.observations[:150], saved.observations[:150])
+    np.testing.assert_array_equal(loaded.rewards[:150], saved.rewards[:150])
+    np.testing.assert_array_equal(np.random.randint(0, 10**9, size=5), expected_draws)
+    # A newer checkpoint's buffer replaces those before the previous complete checkpoint.
+    save_replay_buffer(tmp_path, 600, model, keep_from=450)
+    assert not replay_path(tmp_path, 300).exists() and replay_path(tmp_path, 600).is_file()
+    assert not load_replay_buffer(tmp_path, 900, fresh)  # none for that step: it refills

@@ -1,4 +1,4 @@
-"""No import circle among the modules of one folder, counting imports inside functions too.
+"""No import circle in the package or in one folder (imports inside functions count too).
 
 And no import of a perch_gym module that does not exist.
 
@@ -164,3 +164,23 @@ def test_no_import_circle_inside_a_folder(folder):
         if folder_of(name, modules) == folder
     }
     assert cycles(graph) == []
+
+
+def test_no_import_circle_anywhere_in_the_package():
+    # Across folders too: perch_gym/ -> perch_gym/train/ -> perch_gym/ is a circle the
+    # per-folder test cannot see.
+    assert cycles(import_graph()) == []
+
+
+def test_the_core_library_imports_neither_training_nor_the_baselines_except_the_cli():
+    # perch_gym/ is what every other part builds on; only the command line dispatches to them.
+    modules = project_modules()
+    core = ROOT / "perch_gym"
+    upward = {
+        f"{name} -> {target}"
+        for name, targets in import_graph().items()
+        if modules[name].is_relative_to(core) and name != "perch_gym.cli"
+        for target in targets
+        if target.startswith(("perch_gym.train", "perch_gym.baselines"))
+    }
+    assert sorted(upward) == []

@@ -24,16 +24,16 @@ import os
 import re
 import shutil
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.atomic_files import current_umask, write_bytes_atomic
+from perch_gym.atomic_files import current_umask, remove_abandoned_staging, staging_folder, write_bytes_atomic
 
 FOLDER = "checkpoints"
 MANIFEST = "manifest.json"
+STAGING = ".staging-"  # a checkpoint being written: checkpoints/.staging-<pid>-<random>/
 _NAME = re.compile(r"step_(\d+)")
 
 
@@ -54,7 +54,8 @@ def write_checkpoint(out: Path, steps: int, files: dict[str, bytes]) -> Path:
     root = Path(out) / FOLDER
     root.mkdir(parents=True, exist_ok=True)
     final = root / f"step_{int(steps)}"
-    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".step_{int(steps)}."))
+    remove_abandoned_staging(root, STAGING)  # a checkpoint a killed run was writing
+    tmp = staging_folder(root, STAGING)
     try:
         manifest = {"steps": int(steps), "files": {}}
         for name, content in files.items():

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import io
-import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic
+from perch_gym.cli_checks import HelpFormatter, check_env, check_env_id, check_file, parse_env_kwargs
 from perch_gym.envs.observation import OBS_SIZE
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, relabel_still
@@ -240,11 +240,11 @@ def episodes_from_dataset(dataset_id: str) -> tuple[list[dict[str, Any]], Any]:
     try:
         import minari
     except ImportError as error:
-        raise ImportError(f"--dataset needs Minari: pip install 'perch_gym[dataset]' ({error})") from None
+        raise UsageError(f"--dataset needs Minari: pip install 'perch_gym[dataset]' ({error})") from None
     try:
         dataset = minari.load_dataset(dataset_id)
     except (FileNotFoundError, ValueError) as error:
-        raise ValueError(f"--dataset {dataset_id}: {error}") from None
+        raise UsageError(f"--dataset {dataset_id}: {error}") from None
     spec = dataset.spec.env_spec
     obs_shape, action_shape = dataset.observation_space.shape, dataset.action_space.shape
     if (
@@ -253,7 +253,7 @@ def episodes_from_dataset(dataset_id: str) -> tuple[list[dict[str, Any]], Any]:
         or obs_shape != (OBS_SIZE,)
         or action_shape != (4,)
     ):
-        raise ValueError(
+        raise UsageError(
             f"--dataset {dataset_id} is not a perch_gym dataset (env {getattr(spec, 'id', None)}, "
             f"observations {obs_shape}, actions {action_shape})"
         )
@@ -273,7 +273,7 @@ def _round_zero_from_dataset(args: argparse.Namespace) -> list[dict[str, Any]]:
     episodes, spec = episodes_from_dataset(args.dataset)
     own = {} if args.env else dict(spec.kwargs)
     args.env = args.env or spec.id
-    args.env_kwargs = {**DEFAULT_ENV_KWARGS, **own, **json.loads(args.env_kwargs or "{}")}
+    args.env_kwargs = {**DEFAULT_ENV_KWARGS, **own, **parse_env_kwargs(args.env_kwargs)}
     flown = spec.kwargs.get("action_type", "rates")
     if args.env_kwargs["action_type"] != flown:
         raise ValueError(
@@ -286,7 +286,11 @@ def _round_zero_from_dataset(args: argparse.Namespace) -> list[dict[str, Any]]:
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
     """The arguments of ``perch-gym imitate``."""
-    parser = parser or argparse.ArgumentParser(prog="perch-gym imitate", description=__doc__.split("\n\n")[0])
+    parser = parser or argparse.ArgumentParser(
+        prog="perch-gym imitate",
+        description=__doc__.split("\n\n")[0].replace("``", ""),
+        formatter_class=HelpFormatter,
+    )
     parser.add_argument(
         "--env", default=None, help=f"a perch_gym id (default: the --dataset's, else {DEFAULT_ENV})"
     )
@@ -305,9 +309,18 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     parser.add_argument(
         "--hyperparams", default=None, help=f"rl-zoo3-format YAML (default: {HYPERPARAMS_FILE.name})"
     )
-    parser.add_argument("--rounds", type=int, default=ImitationConfig.rounds)
-    parser.add_argument("--expert-episodes", type=int, default=ImitationConfig.expert_episodes)
-    parser.add_argument("--episodes-per-round", type=int, default=ImitationConfig.episodes_per_round)
+    parser.add_argument(
+        "--rounds", type=int, default=ImitationConfig.rounds,
+        help="DAgger rounds after round 0 (0: behaviour cloning of the expert's episodes only)",
+    )
+    parser.add_argument(
+        "--expert-episodes", type=int, default=ImitationConfig.expert_episodes,
+        help="episodes the pipeline flies in round 0",
+    )
+    parser.add_argument(
+        "--episodes-per-round", type=int, default=ImitationConfig.episodes_per_round,
+        help="episodes the network flies in each later round, labelled by the pipeline",
+    )  # fmt: skip
     parser.add_argument(
         "--perched-weight",
         type=float,
@@ -334,7 +347,7 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         help="'pipeline' (its actions throughout) or 'hindsight': still four-pad states labelled with "
         "the throttle the pipeline holds at in the end on that vehicle (no timers)",
     )
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episodes and the network")
     parser.add_argument("--out", default="runs/imitate", help="the run's folder")
     parser.add_argument("--resume", action="store_true", help="go on from the last finished round in --out")
     parser.add_argument("--final-episodes", type=int, default=50, help="episodes of the card's evaluation")
@@ -379,11 +392,21 @@ def _restore_or_start(args: argparse.Namespace, saved: dict[str, Any] | None) ->
         return None
     if args.dataset and args.hold_labels != "pipeline":
         raise UsageError("--hold-labels hindsight flies each seed with the pipeline: not with --dataset")
+    if args.env is not None:
+        check_env_id(args.env)
+    parse_env_kwargs(args.env_kwargs)  # a JSON object, before a dataset is read
+    if args.hyperparams is not None:
+        check_file("--hyperparams", args.hyperparams)
     dataset_episodes = _round_zero_from_dataset(args) if args.dataset else None
     if not args.dataset:
         args.env = args.env or DEFAULT_ENV
-        args.env_kwargs = {**DEFAULT_ENV_KWARGS, **json.loads(args.env_kwargs or "{}")}
+        args.env_kwargs = {**DEFAULT_ENV_KWARGS, **parse_env_kwargs(args.env_kwargs)}
+    check_env(args.env, args.env_kwargs)
     args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_FILE)
+    try:
+        load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
+    except ValueError as error:
+        raise UsageError(f"--hyperparams: {error}") from None
     return dataset_episodes
 
 
@@ -401,8 +424,12 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
         check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
+    except UsageError:
+        raise
+    except ValueError as error:  # ImitationConfig names its field: name the option instead
+        field, _, rest = str(error).partition(" ")
+        option = f"--{field.replace('_', '-')}" if field.isidentifier() else field
+        raise UsageError(f"{option} {rest}") from None
     return config
 
 

@@ -19,13 +19,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from perch_gym.atomic_files import write_json_atomic, write_text_atomic
-from perch_gym.hyperparams import algorithm_kwargs, parse_policy_kwargs  # noqa: F401  (importable from here)
+from perch_gym.hyperparams import (  # noqa: F401  (importable from here)
+    HYPERPARAMS_DIR,
+    algorithm_kwargs,
+    load_hyperparams,
+    parse_policy_kwargs,
+)
 from perch_gym.validation import UsageError
 
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 # The card's evaluation episodes are seeded from the run's seed plus this, clear
 # of training (seed + i) and of the evaluation env (seed + 10,000).
 CARD_SEED_OFFSET = 20_000
@@ -33,15 +36,6 @@ CARD_SEED_OFFSET = 20_000
 # were constant there (the incline's sin/cos on a single-incline id).
 CONSTANT_FEATURE_VAR = 1e-6
 _REQUIRED = object()
-
-
-def load_hyperparams(algo: str, env_id: str, path: Path | None = None) -> dict[str, Any]:
-    """The rl-zoo3-format block for ``env_id`` in ``hyperparams/<algo>.yml`` (or ``path``)."""
-    path = path or HYPERPARAMS_DIR / f"{algo}.yml"
-    blocks = yaml.safe_load(Path(path).read_text())
-    if env_id not in blocks:
-        raise ValueError(f"{path} has no hyperparameters for {env_id!r}; it has {sorted(blocks)}")
-    return dict(blocks[env_id])
 
 
 def unit_variance_where_constant(variance: np.ndarray) -> np.ndarray:
@@ -85,7 +79,13 @@ def read_saved_run(out: Path, name: str, start_hint: str) -> dict[str, Any]:
         raise UsageError(
             f"--resume: nothing to resume in {out} (no {name}); leave out --resume to {start_hint}"
         )
-    return json.loads(path.read_text())
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise UsageError(f"--resume: {path} is not readable JSON ({error})") from None
+    if not (isinstance(saved, dict) and isinstance(saved.get("args", {}), dict)):
+        raise UsageError(f"--resume: {path} is not a saved run (expected a JSON object with its 'args')")
+    return saved
 
 
 def restore_arguments(
@@ -94,9 +94,11 @@ def restore_arguments(
     """Set each of ``keys`` on ``args`` to the value the run saved.
 
     A key the saved arguments lack gets ``missing`` where one is given (a run
-    made before the option existed); without it, it is a KeyError.
+    made before the option existed); without it, it is a UsageError.
     """
     for key in keys:
+        if missing is _REQUIRED and key not in saved_args:
+            raise UsageError(f"--resume: the saved run lacks its {key!r}; it cannot be resumed")
         setattr(args, key, saved_args[key] if missing is _REQUIRED else saved_args.get(key, missing))
 
 

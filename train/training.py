@@ -9,51 +9,30 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import yaml
-
 from perch_gym.atomic_files import write_json_atomic
 from perch_gym.train.run_files import (
-    HYPERPARAMS_DIR,
     algorithm_kwargs,
     evaluation_markdown,
     jsonable,
-    load_hyperparams,
     model_bytes,
-    read_saved_run,
-    restore_arguments,
     unit_variance_where_constant,
     write_card,
 )
-from perch_gym.validation import UsageError, check_option
+from perch_gym.train.run_settings import (  # noqa: F401  (RUN_KEYS, default_env_kwargs: importable from here)
+    RUN_KEYS,
+    check_arguments,
+    default_curriculum,
+    default_env_kwargs,
+    restore_settings,
+)
+from perch_gym.validation import UsageError
 
 # Seeds of a curriculum's promotion evaluations, clear of training (seed + i), the
 # evaluation env (seed + 10,000) and the card's episodes (seed + 20,000).
 CURRICULUM_EVAL_SEED = 3_000_000
-# The arguments run.json keeps and --resume restores.
-RUN_KEYS = (
-    "algo",
-    "env",
-    "env_kwargs",
-    "seed",
-    "n_envs",
-    "timesteps",
-    "hyperparams_file",
-    "curriculum",
-    "init_from",
-    "freeze_normalisation",
-    "critic_warmup",
-    "demonstrations",
-    "demo_batches",
-    "demo_perched_weight",
-    "checkpoint_every",
-    "eval_every",
-    "eval_episodes",
-    "final_episodes",
-)
 
 
 class RunInputs(NamedTuple):
@@ -66,87 +45,6 @@ class RunInputs(NamedTuple):
     demonstration_loss: Any  # a DemonstrationLoss, or None
     curriculum: Any  # a Curriculum, or None
     init: dict[str, Any] | None  # the warm start (init_source), or None
-
-
-def default_env_kwargs(env_id: str) -> dict[str, Any]:
-    """The env arguments the CLI trains with unless ``--env-kwargs`` says otherwise (env.yml)."""
-    return dict(yaml.safe_load((HYPERPARAMS_DIR / "env.yml").read_text()).get(env_id, {}))
-
-
-def default_curriculum(algo: str, env_id: str) -> str | None:
-    """The schedule a run of ``algo`` on ``env_id`` is staged with unless --curriculum says otherwise."""
-    defaults = yaml.safe_load((HYPERPARAMS_DIR / "curricula.yml").read_text()) or {}
-    name = (defaults.get(algo) or {}).get(env_id)
-    return None if name is None else str(HYPERPARAMS_DIR / name)
-
-
-def check_arguments(args: argparse.Namespace) -> None:
-    """Refuse a value out of range before anything starts (UsageError naming the option)."""
-    if args.timesteps is not None:
-        check_option("--timesteps", args.timesteps, 1, 1e12)
-    if args.n_envs is not None:
-        check_option("--n-envs", args.n_envs, 1, 1024, integer=True)
-    check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
-    for name in ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes", "demo_batches"):
-        check_option(f"--{name.replace('_', '-')}", getattr(args, name), 1, 1e12, integer=True)
-    check_option("--critic-warmup", args.critic_warmup, 0, 1e12, integer=True)
-    check_option("--demo-perched-weight", args.demo_perched_weight, 1e-3, 1.0)
-    if args.env_kwargs is not None and not isinstance(args.env_kwargs, dict):
-        try:
-            json.loads(args.env_kwargs)
-        except ValueError as error:
-            raise UsageError(
-                f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} ({error})"
-            ) from None
-
-
-def restore_settings(args: argparse.Namespace) -> tuple[dict[str, Any], float, Path | None]:
-    """Fill ``args`` from --resume's run.json, or from the defaults and the YAML.
-
-    Returns the hyperparameters, the wall-clock so far and the checkpoint to
-    resume from (None: start at step 0).
-
-    Raises:
-        UsageError: --resume with no run in ``--out``, or only old-format checkpoints there.
-
-    """
-    if not args.resume:
-        return _fresh_settings(args), 0.0, None
-    from perch_gym.train.checkpoints import latest_checkpoint, legacy_checkpoints
-
-    out = Path(args.out)
-    saved = read_saved_run(out, "run.json", "start a run")
-    extend_to = args.timesteps  # --timesteps on resume moves the goal (at or below done: finish now)
-    restore_arguments(args, saved["args"], RUN_KEYS, missing=None)
-    if extend_to is not None:
-        args.timesteps = int(extend_to)
-    checkpoint = latest_checkpoint(out)
-    if checkpoint is None and legacy_checkpoints(out):
-        raise UsageError(
-            f"--resume: {out / 'checkpoints'} holds only checkpoints of an older perch_gym "
-            "(model_<n>_steps.zip with a pickled .pkl), which this one does not read"
-        )
-    if checkpoint is None:
-        print(
-            f"no complete checkpoint in {out}: the run starts again at step 0, with its settings",
-            file=sys.stderr,
-        )
-    return saved["hyperparams"], float(saved["wall_clock_s"]), checkpoint
-
-
-def _fresh_settings(args: argparse.Namespace) -> dict[str, Any]:
-    """A new run's env kwargs, hyperparameter file, n_envs and timesteps; return the hyperparameters."""
-    if isinstance(args.env_kwargs, str) or args.env_kwargs is None:
-        args.env_kwargs = {**default_env_kwargs(args.env), **json.loads(args.env_kwargs or "{}")}
-    args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml")
-    if args.curriculum is None:
-        args.curriculum = default_curriculum(args.algo, args.env)
-    elif args.curriculum == "none":
-        args.curriculum = None
-    hyperparams = load_hyperparams(args.algo, args.env, Path(args.hyperparams_file))
-    args.n_envs = int(args.n_envs or hyperparams.get("n_envs", 8))
-    args.timesteps = int(args.timesteps or hyperparams.get("n_timesteps", 1e6))
-    return hyperparams
 
 
 def read_inputs(args: argparse.Namespace) -> RunInputs:
@@ -197,9 +95,10 @@ def _warm_start(args: argparse.Namespace) -> dict[str, Any] | None:
     """``--init-from``'s policy (None without it), refused if it holds another algorithm."""
     if not args.init_from:
         return None
-    from perch_gym.sb3_zip import algorithm_in_zip
+    from perch_gym.sb3_zip import algorithm_in_zip, check_weights
 
     init = init_source(args.init_from)
+    check_weights(init["zip"])
     if algorithm_in_zip(init["zip"]) != args.algo:
         raise UsageError(
             f"--init-from {init['zip']} holds a {algorithm_in_zip(init['zip']).upper()} model, "
@@ -335,7 +234,11 @@ def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str
     from perch_gym.sbx_zip import SBX_ALGORITHMS, build_sbx_model
 
     if checkpoint is not None:
-        return load_model(checkpoint / "model.zip", args.algo, env=venv, hyperparams=hyperparams)
+        from perch_gym.train.replay_files import load_replay_buffer
+
+        model = load_model(checkpoint / "model.zip", args.algo, env=venv, hyperparams=hyperparams)
+        load_replay_buffer(checkpoint.parent.parent, model.num_timesteps, model)
+        return model
     if args.algo in SBX_ALGORITHMS:
         if init:
             raise UsageError(f"--init-from is not available for --algo {args.algo} (SBX models)")
@@ -422,10 +325,22 @@ class TrainingCallbacks:
             "evaluations": self.evaluation.history(),
             **self._curriculum_state(),
         }
+        self._save_replay_buffer(model)
         files = {"model.zip": model_bytes(model), "state.json": json.dumps(state, indent=1).encode()}
         if self.normalize:
             files["model.vecnormalize.npz"] = Normalisation.of(venv).to_bytes()
         return files
+
+    def _save_replay_buffer(self, model: Any) -> None:
+        """An off-policy run's buffer, written before the checkpoint that will need it."""
+        from perch_gym.train.checkpoints import latest_checkpoint
+        from perch_gym.train.replay_files import save_replay_buffer
+
+        if getattr(model, "replay_buffer", None) is None:  # on-policy: nothing to keep
+            return
+        previous = latest_checkpoint(self.out, report=lambda _: None)
+        keep_from = int(previous.name.removeprefix("step_")) if previous else 0
+        save_replay_buffer(self.out, model.num_timesteps, model, keep_from)
 
     def callbacks(self, model: Any, venv: Any, demonstration_loss: Any) -> Any:
         """SB3's CallbackList of the run."""

@@ -42,7 +42,6 @@ import os
 import re
 import shutil
 import sys
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,7 +49,11 @@ from typing import Any
 
 import numpy as np
 
+from perch_gym.atomic_files import remove_abandoned_staging, staging_folder
 from perch_gym.validation import check_number
+
+# The folder an export writes into before its dataset is moved into place: <prefix><pid>-<random>.
+STAGING = ".perch_gym-staging-"
 
 ENV_ID = "perch_gym/Perch-v0"
 ACTION_TYPES = ("rates", "attitude")  # what the scripted pipeline flies
@@ -293,7 +296,8 @@ def make_dataset(request: DatasetRequest, progress: Any = None) -> Any:
     env = gym.make(spec)
     policy = ScriptedPerchPolicy(env)
     root = _datasets_root()
-    staging = Path(tempfile.mkdtemp(prefix=".perch_gym-staging-", dir=root))
+    remove_abandoned_staging(root, STAGING)  # left by an export that was killed
+    staging = staging_folder(root, STAGING)
     try:
         dataset, returns = None, []
         for first in range(0, request.episodes, FLUSH_EVERY):
@@ -420,7 +424,7 @@ def main(args: argparse.Namespace) -> int:
         request = request_from_args(args)
         check_free(request.dataset_id)
     except ValueError as error:
-        print(f"perch-gym dataset: {error}", file=sys.stderr)
+        print(f"perch-gym dataset: error: {error}", file=sys.stderr)
         return 2
     from tqdm import tqdm
 

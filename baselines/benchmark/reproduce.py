@@ -33,9 +33,10 @@ from perch_gym.baselines.benchmark.episodes import run_nominal
 from perch_gym.baselines.benchmark.metrics import perched_power_w, tilt_time_s, time_to_perch_s
 from perch_gym.baselines.scripted import ScriptedPerchPolicy
 from perch_gym.cascade import plane_roll_pitch
+from perch_gym.cli_checks import check_seed
 from perch_gym.envs.episode_wind import INTENSITY_RANGE, LENGTH_RANGE_M
 from perch_gym.params import TurbulenceParams
-from perch_gym.validation import check_number
+from perch_gym.validation import UsageError, check_option
 
 INCLINES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)
 # The paper's figures (Sec. V; docs/physics.md, "The paper's numbers the model is held to").
@@ -315,17 +316,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Entry point of ``perch-gym reproduce``."""
-    if not (1.0 <= args.gust_seconds <= 120.0):
-        raise ValueError(f"--gust-seconds must be in [1, 120] s, got {args.gust_seconds}")
+    check_seed(args.seed)
+    check_option("--gust-seconds", args.gust_seconds, 1.0, 120.0)
     if args.steady_gust and args.gust_turbulence is not None:
-        raise ValueError("--steady-gust and --gust-turbulence exclude each other: give one")
+        raise UsageError("--steady-gust and --gust-turbulence exclude each other: give one")
     turbulence = None if args.steady_gust else gust.FAN_TURBULENCE
     if args.gust_turbulence is not None:
         intensity, length = args.gust_turbulence
         turbulence = dataclasses.replace(
             TurbulenceParams(),
-            intensity=check_number("--gust-turbulence INTENSITY", intensity, *INTENSITY_RANGE),
-            length_m=check_number("--gust-turbulence LENGTH_M", length, *LENGTH_RANGE_M),
+            intensity=check_option("--gust-turbulence INTENSITY", intensity, *INTENSITY_RANGE),
+            length_m=check_option("--gust-turbulence LENGTH_M", length, *LENGTH_RANGE_M),
         )
     summary = run(Path(args.out), args.seed, args.gust_seconds, turbulence)
     print(markdown_table(["experiment", "paper", "simulated"], summary["table"]))

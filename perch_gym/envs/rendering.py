@@ -19,6 +19,23 @@ from perch_gym.sim import QuadSim
 RENDER_MODES = ("human", "rgb_array", "depth_array")
 
 
+class RenderingUnavailable(RuntimeError):
+    """No OpenGL context for offscreen rendering; the message says which ``MUJOCO_GL`` to set."""
+
+
+def _offscreen_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """MuJoCo's offscreen renderer, or RenderingUnavailable naming the GL backend that failed."""
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as error:  # mujoco.FatalError, PyOpenGL's errors, a missing library
+        backend = os.environ.get("MUJOCO_GL", "(not set)")
+        raise RenderingUnavailable(
+            f"cannot render offscreen with MUJOCO_GL={backend} ({type(error).__name__}: {error}); "
+            "set MUJOCO_GL=egl (EGL, with a GPU driver or Mesa) or MUJOCO_GL=osmesa (software, "
+            "needs libOSMesa) before starting Python"
+        ) from None
+
+
 class EpisodeRenderer:
     """Renders one :class:`QuadSim` in one of :data:`RENDER_MODES`.
 
@@ -52,7 +69,7 @@ class EpisodeRenderer:
             )
             if self.draft:
                 self.sim.model.vis.quality.offsamples = 0
-            self._renderer = mujoco.Renderer(self.sim.model, self.height, self.width)
+            self._renderer = _offscreen_renderer(self.sim.model, self.height, self.width)
             self._scene_option = mujoco.MjvOption()
             self._scene_option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = False  # hide the proximity rays
         if self.mode == "depth_array":

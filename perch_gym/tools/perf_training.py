@@ -114,8 +114,8 @@ def _learner_rate(algo: str, threads: list[int], steps: int) -> float:
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    from perch_gym.hyperparams import load_hyperparams
     from perch_gym.sb3 import make_perch_vec_env
-    from perch_gym.train.run_files import load_hyperparams
 
     torch.set_num_threads(threads[0])
     hyperparams = load_hyperparams("ppo", ENV_ID) if algo == "ppo" else dict(OFF_POLICY)
