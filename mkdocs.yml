@@ -91,6 +91,7 @@ nav:
           - 2026-12-18 Why the generalist crashes: experiments/2026-12-18-generalist-memory.md
           - 2026-12-18 The fan's jet and PX4's loops: experiments/2026-12-18-fan-jet-gust.md
           - 2026-12-18 The generalist fine-tuned, and an LSTM: experiments/2026-12-18-generalist-fine-tuning-and-lstm.md
+          - 2026-12-22 Threads, PPO's time and CrossQ: experiments/2026-12-22-training-speed-and-off-policy.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md
