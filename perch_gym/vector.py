@@ -171,6 +171,30 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._allocate()
 
     # ------------------------------------------------------------- the arrays
+    def _bind(self) -> None:
+        """The compiled step's handles on each vehicle's MjModel/MjData: raw pointers and views.
+
+        They point into this process's MuJoCo objects, so they are never pickled:
+        :meth:`__setstate__` binds them again to the unpickled vehicles.
+        """
+        sims = [env.sim for env in self.envs]
+        handles = [mujoco_handles(s.model, s.data) for s in sims]
+        if COMPILED:
+            self._handles = tuple(np.array(column, dtype=np.intp) for column in zip(*handles))
+        else:
+            self._handles = tuple(list(column) for column in zip(*handles))
+        # One list per buffer, one view per vehicle into its own MjData/MjModel.
+        views = zip(*(kernel.data_buffers(s.model, s.data) for s in sims))
+        self._buffers = tuple(numba.typed.List(column) if COMPILED else list(column) for column in views)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the bound handles (pickle, ``copy.deepcopy``); the vehicles pickle themselves."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("_handles", "_buffers")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
+
     def _allocate(self) -> None:
         """Stacked per-vehicle arrays for the compiled step, and lists of each MjData's buffers."""
         n, sims = self.num_envs, [env.sim for env in self.envs]
@@ -178,15 +202,8 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._pad_height = first.pad_height_m
         self._action_type = control.action_index(self.envs[0].action_type)
         self._rules = self.envs[0]._rules
-        handles = [mujoco_handles(s.model, s.data) for s in sims]
-        if COMPILED:
-            self._handles = tuple(np.array(column, dtype=np.intp) for column in zip(*handles))
-        else:
-            self._handles = tuple(list(column) for column in zip(*handles))
+        self._bind()
         self._layout = first.kernel_layout  # one scene: the same indices for every vehicle
-        # One list per buffer, one view per vehicle into its own MjData/MjModel.
-        views = zip(*(kernel.data_buffers(s.model, s.data) for s in sims))
-        self._buffers = tuple(numba.typed.List(column) if COMPILED else list(column) for column in views)
         own = first.kernel_constants()
         self._constants = (records(n, kernel.KERNEL_CONFIG), *(np.zeros((n, *a.shape)) for a in own[1:]))
         self._configs = self._constants[0]

@@ -132,3 +132,51 @@ def test_every_option_has_help_and_help_shows_the_defaults(command):
     for action in parser._actions:
         if action.default not in (None, False, argparse.SUPPRESS) and "default" not in action.help:
             assert f"(default: {action.default})" in text, action.dest
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["benchmark", "--policies", ""],
+        ["reproduce", "--gust-turbulence", "2", "10"],
+        ["reproduce", "--gust-turbulence", "0.1", "nan"],
+        ["train", "--curriculum", ""],
+        ["imitate", "--env", "abc"],
+        ["imitate", "--dataset", "nope/none-v0"],
+    ],
+    ids=lambda argv: " ".join(argv) or "empty",
+)
+def test_the_values_that_used_to_end_in_a_traceback(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    out = tmp_path / "out"
+    message = refused([*argv, "--out", str(out)], capsys, out)
+    assert argv[1] in message
+
+
+def test_resume_refuses_a_run_json_that_is_not_a_saved_run(tmp_path, capsys):
+    for text in ('{"args": {}}', "[]", "{bad"):
+        out = tmp_path / "run"
+        out.mkdir(exist_ok=True)
+        (out / "run.json").write_text(text)
+        assert "run.json" in refused(["train", "--resume", "--out", str(out)], capsys, tmp_path / "none")
+
+
+def test_init_from_a_pickled_state_dict_is_refused_without_running_it(tmp_path, capsys):
+    import pickle
+    import zipfile
+
+    from perch_gym.policies import POLICY_DIR
+
+    class Payload:
+        def __reduce__(self):
+            return (exec, (f"open({str(tmp_path / 'ran')!r}, 'w').write('ran')",))
+
+    source, spoilt = POLICY_DIR / "ppo_PerchCeiling-v0.zip", tmp_path / "spoilt.zip"
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(spoilt, "w") as zout:
+        for name in zin.namelist():
+            data = pickle.dumps({"w": Payload()}) if name == "policy.pth" else zin.read(name)
+            zout.writestr(name, data)
+    out = tmp_path / "out"
+    message = refused(["train", "--init-from", str(spoilt), "--out", str(out)], capsys, out)
+    assert "policy.pth is not a plain PyTorch state dict" in message and "weights_only=False" not in message
+    assert not (tmp_path / "ran").exists()

@@ -134,3 +134,38 @@ def test_vehicle_ranges_exclude_the_zero_that_divided_by_zero_and_their_least_va
         obs, *_ = env.step(np.array([-1.0, 0.0, 0.0, 0.0], dtype=np.float32))
     assert np.all(np.isfinite(obs))
     env.close()
+
+
+def test_no_working_opengl_names_the_backend_and_the_fix(monkeypatch, capsys, tmp_path):
+    import mujoco
+
+    from perch_gym.cli import main
+    from perch_gym.envs.rendering import RenderingUnavailable
+
+    def no_context(*args, **kwargs):
+        raise mujoco.FatalError("an OpenGL platform library has not been loaded into this process")
+
+    monkeypatch.setattr(mujoco, "Renderer", no_context)
+    monkeypatch.setenv("MUJOCO_GL", "glfw")
+    env = gym.make("perch_gym/PerchCeiling-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(RenderingUnavailable, match=r"MUJOCO_GL=glfw .*MUJOCO_GL=egl .*MUJOCO_GL=osmesa"):
+        env.render()
+    assert main(["scenes", "--out", str(tmp_path / "scenes")]) == 1
+    err = capsys.readouterr().err
+    assert "perch-gym scenes: error: cannot render offscreen with MUJOCO_GL=glfw" in err
+    assert "Traceback" not in err
+
+
+def test_the_benchmark_notes_a_video_it_could_not_make():
+    from perch_gym.baselines.benchmark.report import _notes, _video_errors
+
+    episodes = [
+        {"task": {"policy": "scripted", "kind": "video"}, "result": None,
+         "error": "RenderingUnavailable: cannot render offscreen with MUJOCO_GL=glfw (...)"},
+        {"task": {"policy": "scripted", "kind": "nominal"}, "result": {}, "error": None},
+    ]  # fmt: skip
+    errors = _video_errors(episodes)
+    assert errors == [{"policy": "scripted", "error": episodes[0]["error"]}]
+    notes = _notes({"unavailable": [], "errors": [], "records": [], "video_errors": errors})
+    assert notes == [f"scripted: no video ({episodes[0]['error']})"]

@@ -10,7 +10,7 @@ import perch_gym
 from perch_gym.control import ACTION_TYPES
 from perch_gym.envs.task import REWARD_TERMS
 from perch_gym.vector import PerchVectorEnv
-from tests.helpers import CEILING
+from tests.helpers import CEILING, WALL
 
 N = 8
 
@@ -198,3 +198,23 @@ def test_a_parked_vehicle_stands_still_and_the_others_fly_as_before():
     assert not np.array_equal(vec.envs[0].sim.data.qpos, start)
     with pytest.raises(ValueError, match="vehicle must be in"):
         vec.park(2)
+
+
+def test_a_batched_env_pickles_and_deep_copies_mid_episode_and_steps_on_bit_for_bit():
+    import copy
+    import pickle
+
+    vec = gym.make_vec(WALL, num_envs=3, vectorization_mode="vector_entry_point", randomize=True,
+                       action_type="attitude")  # fmt: skip
+    vec.reset(seed=1)
+    actions = np.random.default_rng(0).uniform(-1, 1, (40, 3, 4)).astype(np.float32)
+    for action in actions[:20]:
+        vec.step(action)
+    copies = [pickle.loads(pickle.dumps(vec)), copy.deepcopy(vec)]
+    for action in actions[20:]:
+        obs, reward, terminated, truncated, _ = vec.step(action)
+        for other in copies:
+            o, r, te, tr, _ = other.step(action)
+            np.testing.assert_array_equal(o, obs)
+            np.testing.assert_array_equal(r, reward)
+            assert np.array_equal(te, terminated) and np.array_equal(tr, truncated)

@@ -401,6 +401,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
     """The run's :class:`BenchmarkConfig` from parsed options (``--quick`` fills what was not given)."""
+    if args.policies is not None and not all(name.strip() for name in args.policies):
+        raise UsageError(
+            f"--policies: an empty name in {args.policies!r}; give scripted, a shipped policy's name, "
+            "a .zip path or module:factory"
+        )
     # "is None", not "or": a given 0 is refused by check(), never replaced by the default
     episodes = args.episodes
     if episodes is None:
