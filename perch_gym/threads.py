@@ -2,12 +2,12 @@
 
 torch's intra-op pool, JAX's (XLA's) CPU pool and numba's parallel loops each
 take every core by default. On a 2-core machine with anything else running
-they fight: measured on PPO with 16 batched vehicles, 5,857 steps/s idle fell
-to 1,531 beside one busy loop and to 384 beside two other jobs, where one
-thread of each held 5,024 and 5,520 (docs: Performance). Idle, one thread of
-each costs about 6% against the defaults. So the project's default is one
-thread for the learner and one for the step; ``--threads`` chooses others,
-and the card records what a run used.
+they fight: measured with PPO on the ceiling's settings (``perch-gym perf
+--training``, docs: Performance), two threads each made 4,910 steps/s idle
+and 1,365 beside one busy core, where one thread each made 4,271 and 4,773.
+So the project's default is one thread for the learner and one for the
+step; ``--threads`` chooses others (``--threads 2`` on a machine you have to
+yourself), and the card records what a run used.
 """
 
 from __future__ import annotations
