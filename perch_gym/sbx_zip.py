@@ -89,28 +89,27 @@ def sbx_algorithm(path: Path | str, data: dict[str, Any]) -> str:
     return algo
 
 
-class _Spaces:
+def _spaces_only() -> Any:
     """A stand-in env with perch_gym's spaces, to build a model that is only to act."""
+    import gymnasium as gym
 
-    def __init__(self) -> None:
-        import gymnasium as gym
+    from perch_gym.hyperparams import perch_spaces
 
-        from perch_gym.hyperparams import perch_spaces
+    class SpacesOnly(gym.Env):
+        observation_space, action_space = perch_spaces()
 
-        class SpacesOnly(gym.Env):
-            observation_space, action_space = perch_spaces()
-
-        self.env = SpacesOnly()
+    return SpacesOnly()
 
 
 def build_sbx_model(algo: str, hyperparams: dict[str, Any], env: Any = None, seed: int | None = None) -> Any:
     """A new SBX model of ``algo`` with the run's hyperparameters (rl-zoo3 format) on ``env``."""
     from perch_gym.hyperparams import algorithm_kwargs
 
-    env = env if env is not None else _Spaces().env
+    env = env if env is not None else _spaces_only()
     kwargs = algorithm_kwargs(algo, hyperparams, env.action_space.shape[0])
     model = sbx_class(algo)(hyperparams.get("policy", "MlpPolicy"), env, seed=seed, **kwargs)
     model.perch_hyperparams = dict(hyperparams)  # saved in the zip, which rebuilds the model from them
+    model.perch_algorithm = algo  # tells model_bytes to write this zip, not SBX's pickling one
     return model
 
 

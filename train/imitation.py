@@ -37,7 +37,14 @@ from typing import Any
 import numpy as np
 
 from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic
-from perch_gym.cli_checks import HelpFormatter, check_env, check_env_id, check_file, parse_env_kwargs
+from perch_gym.cli_checks import (
+    HelpFormatter,
+    check_env,
+    check_env_id,
+    check_file,
+    check_seed,
+    parse_env_kwargs,
+)
 from perch_gym.envs.observation import OBS_SIZE
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, relabel_still
@@ -423,7 +430,7 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
             hold_slide_gain=args.hold_slide_gain,
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
-        check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
+        check_seed(args.seed)
     except UsageError:
         raise
     except ValueError as error:  # ImitationConfig names its field: name the option instead

@@ -57,11 +57,11 @@ def model_bytes(model: Any) -> bytes:
 
     SB3's own zip, or for an SBX model perch_gym's pickle-free one (:mod:`perch_gym.sbx_zip`).
     """
-    from perch_gym.sbx_zip import SBX_ALGORITHMS, sbx_model_bytes
+    from perch_gym.sbx_zip import sbx_model_bytes
 
-    for algo, name in SBX_ALGORITHMS.items():
-        if type(model).__module__.startswith("sbx.") and type(model).__name__ == name:
-            return sbx_model_bytes(model, algo)
+    algo = getattr(model, "perch_algorithm", None)  # set by build_sbx_model
+    if algo is not None:
+        return sbx_model_bytes(model, algo)
     buffer = io.BytesIO()
     model.save(buffer)
     return buffer.getvalue()

@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from perch_gym.cli_checks import check_env, check_env_id, parse_env_kwargs
+from perch_gym.cli_checks import check_env, check_env_id, check_seed, parse_env_kwargs
 from perch_gym.train.run_files import (
     HYPERPARAMS_DIR,
     load_hyperparams,
@@ -65,7 +65,7 @@ def check_arguments(args: argparse.Namespace) -> None:
         check_option("--timesteps", args.timesteps, 1, 1e12)
     if args.n_envs is not None:
         check_option("--n-envs", args.n_envs, 1, 1024, integer=True)
-    check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
+    check_seed(args.seed)
     for name in ("checkpoint_every", "eval_every", "eval_episodes", "final_episodes", "demo_batches"):
         check_option(f"--{name.replace('_', '-')}", getattr(args, name), 1, 1e12, integer=True)
     check_option("--critic-warmup", args.critic_warmup, 0, 1e12, integer=True)

@@ -24,7 +24,7 @@ import os
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from typing import Any
 
 import numpy as np
@@ -169,7 +169,7 @@ def _env_rows(env_steps: int, tick: Any) -> dict[str, Any]:
     """The 16-vehicle VecEnv alone on 1 and 2 threads, and 64 vehicles against one env, idle and loaded."""
     rows: dict[str, Any] = {}
     for load in ("idle", "beside a busy core"):
-        with busy_core() if load != "idle" else _nothing():
+        with busy_core() if load != "idle" else nullcontext():
             for threads in (1, 2):
                 rows[f"vecenv 16, {threads} thread(s), {load}"] = measure(
                     {"kind": "env", "n_envs": 16, "threads": [1, threads], "steps": env_steps}
@@ -180,11 +180,6 @@ def _env_rows(env_steps: int, tick: Any) -> dict[str, Any]:
             rows[f"one PerchEnv, {load}"] = measure({"kind": "single", "steps": env_steps // 4})
         tick()
     return rows
-
-
-@contextmanager
-def _nothing():
-    yield
 
 
 def run(ppo_steps: int = 32_768, env_steps: int = 80_000, off_policy_steps: int = 8_000,
