@@ -95,7 +95,11 @@ class PerchVecEnv(VecEnv):
 def _per_vehicle(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:
     """Gymnasium's dict of arrays as SB3's list of per-vehicle dicts (step keys only)."""
     keys = [k for k in info if not k.startswith("_") and k not in ("final_obs", "final_info")]
-    return [{k: info[k][i] for k in keys} for i in range(num_envs)]
+    # One pass per key, not one NumPy index per key and vehicle (a tenth of a 64-vehicle step):
+    # flat arrays become Python numbers, others a row view each.
+    columns = [info[k].tolist() if np.ndim(info[k]) == 1 else list(info[k]) for k in keys]
+    rows = zip(*columns) if columns else ([] for _ in range(num_envs))
+    return [dict(zip(keys, row)) for row in rows]
 
 
 def make_perch_vec_env(

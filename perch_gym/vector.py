@@ -34,7 +34,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from perch_gym import control, kernel
-from perch_gym._jit import COMPILED, jit_parallel, mujoco_handles, prange, records
+from perch_gym._jit import COMPILED, jit, jit_parallel, mujoco_handles, prange, records
 from perch_gym.envs import task
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE, fill_observation
 from perch_gym.envs.perch import PerchEnv
@@ -45,8 +45,73 @@ from perch_gym.sim import log_divergence
 _CRASHED, _PERCHED, _TRUNCATED, _ERROR = range(4)
 
 
-@jit_parallel
-def _step_all(  # the kernel's groups, then the task's, the parked mask, then the buffers
+@jit
+def _step_vehicle(  # vehicle i of _step_all_serial's arguments (less the parked mask)
+    i, handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring, episode,
+    xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
+):  # fmt: skip
+    """One vehicle's control period (see :func:`_step_all_serial`)."""
+    buffers = (xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings)
+    models, datas = handles
+    rules, pad_height, centres, hover_powers, max_speeds, incline_rads = scoring
+    previous_actions, progress, terms, states, obs, flags, rewards = episode
+    body_id = layout[1]
+    rotor_states = carried[0]
+    kernel.control_step(
+        (models[i], datas[i]),
+        layout,
+        kernel.buffers_row(buffers, i),
+        kernel.constants_row(constants, i),
+        kernel.state_row(carried, i),
+        action_type,
+        actions[i],
+        plane_rots[i],
+        outs[i],
+    )
+    for k in range(4):
+        previous_actions[i, k] = actions[i, k]
+        flags[i, k] = False
+    kernel.plane_state(qposs[i], qvels[i], xmats[i][body_id], plane_rots[i], centres[i], states[i])
+    out = outs[i]
+    if out[kernel.OUT_ERROR] > 0.0:  # the last good observation stays in obs[i]
+        rewards[i] = task.physics_error_step(rules, states[i], terms[i])
+        flags[i, _CRASHED] = True
+        flags[i, _ERROR] = True
+        return
+    pads = out[kernel.OUT_PADS : kernel.OUT_PADS + 4]
+    crashed, perched, truncated, reward = task.evaluate_step(
+        rules,
+        states[i],
+        pads,
+        out[kernel.OUT_PAD_ELSEWHERE] > 0.5,
+        out[kernel.OUT_BODY_CONTACT] > 0.5,
+        out[kernel.OUT_IMPACT],
+        qposs[i][2],
+        pad_height,
+        out[kernel.OUT_ENERGY],
+        hover_powers[i],
+        progress[i],
+        terms[i],
+    )
+    flags[i, _CRASHED], flags[i, _PERCHED], flags[i, _TRUNCATED] = crashed, perched, truncated
+    rewards[i] = reward
+    fill_observation(
+        states[i],
+        rotor_states[i][0],
+        max_speeds[i],
+        pads > 0.5,
+        incline_rads[i],
+        previous_actions[i],
+        OBS_LIMITS,
+        obs[i],
+    )
+
+
+# Two loops over the same vehicle step. On one thread the serial loop runs: numba's parallel
+# loop still hands its single chunk to the thread pool, and on ``workqueue`` that cost a
+# quarter of the batched step at 16 vehicles (docs/performance.md).
+@jit
+def _step_all_serial(  # the kernel's groups, then the task's, the parked mask, then the buffers
     handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring, episode, parked,
     xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
 ):  # fmt: skip
@@ -55,70 +120,32 @@ def _step_all(  # the kernel's groups, then the task's, the parked mask, then th
     ``handles``, ``layout``, ``constants``, ``carried`` and ``buffers`` are
     :func:`perch_gym.kernel.control_step`'s groups, one entry per vehicle
     (``layout`` shared); ``scoring`` and ``episode`` are the task's inputs and
-    per-vehicle results, in the orders unpacked below (built by
-    :meth:`PerchVectorEnv._allocate`). The buffers (one typed list each, in
-    :func:`perch_gym.kernel.data_buffers`' order) come last and one by one:
-    numba dispatches a tuple of typed lists, star arguments included, some
+    per-vehicle results, in the orders unpacked in :func:`_step_vehicle`
+    (built by :meth:`PerchVectorEnv._allocate`). The buffers (one typed list
+    each, in :func:`perch_gym.kernel.data_buffers`' order) come last and one by
+    one: numba dispatches a tuple of typed lists, star arguments included, some
     100 us slower than the lists themselves (measured, 2026-12-16).
     """
-    buffers = (xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings)
-    models, datas = handles
-    rules, pad_height, centres, hover_powers, max_speeds, incline_rads = scoring
-    previous_actions, progress, terms, states, obs, flags, rewards = episode
-    body_id = layout[1]
-    rotor_states = carried[0]
+    for i in range(actions.shape[0]):
+        if not parked[i]:
+            _step_vehicle(
+                i, handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring,
+                episode, xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
+            )  # fmt: skip
+
+
+@jit_parallel
+def _step_all_parallel(  # as _step_all_serial, the vehicles split across numba's threads
+    handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring, episode, parked,
+    xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
+):  # fmt: skip
     for vehicle in prange(actions.shape[0]):
         i = np.intp(vehicle)  # prange counts unsigned; lists index signed
-        if parked[i]:
-            continue
-        kernel.control_step(
-            (models[i], datas[i]),
-            layout,
-            kernel.buffers_row(buffers, i),
-            kernel.constants_row(constants, i),
-            kernel.state_row(carried, i),
-            action_type,
-            actions[i],
-            plane_rots[i],
-            outs[i],
-        )
-        for k in range(4):
-            previous_actions[i, k] = actions[i, k]
-            flags[i, k] = False
-        kernel.plane_state(qposs[i], qvels[i], xmats[i][body_id], plane_rots[i], centres[i], states[i])
-        out = outs[i]
-        if out[kernel.OUT_ERROR] > 0.0:  # the last good observation stays in obs[i]
-            rewards[i] = task.physics_error_step(rules, states[i], terms[i])
-            flags[i, _CRASHED] = True
-            flags[i, _ERROR] = True
-            continue
-        pads = out[kernel.OUT_PADS : kernel.OUT_PADS + 4]
-        crashed, perched, truncated, reward = task.evaluate_step(
-            rules,
-            states[i],
-            pads,
-            out[kernel.OUT_PAD_ELSEWHERE] > 0.5,
-            out[kernel.OUT_BODY_CONTACT] > 0.5,
-            out[kernel.OUT_IMPACT],
-            qposs[i][2],
-            pad_height,
-            out[kernel.OUT_ENERGY],
-            hover_powers[i],
-            progress[i],
-            terms[i],
-        )
-        flags[i, _CRASHED], flags[i, _PERCHED], flags[i, _TRUNCATED] = crashed, perched, truncated
-        rewards[i] = reward
-        fill_observation(
-            states[i],
-            rotor_states[i][0],
-            max_speeds[i],
-            pads > 0.5,
-            incline_rads[i],
-            previous_actions[i],
-            OBS_LIMITS,
-            obs[i],
-        )
+        if not parked[i]:
+            _step_vehicle(
+                i, handles, layout, constants, carried, action_type, actions, plane_rots, outs, scoring,
+                episode, xmats, qposs, qvels, sensordatas, ctrls, xfrcs, geom_frictions, warnings,
+            )  # fmt: skip
 
 
 class PerchVectorEnv(gym.vector.VectorEnv):
@@ -223,7 +250,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
         self._flags = np.zeros((n, 4), dtype=np.bool_)
         self._rewards = np.zeros(n)
-        # _step_all's task groups (the order it unpacks): filled in place, never rebound.
+        # _step_all_serial's task groups (the order it unpacks): filled in place, never rebound.
         self._scoring = (self._rules, self._pad_height, self._centres)
         self._scoring += (self._hover_powers, self._max_speeds, self._incline_rads)
         self._episode = (self._previous_actions, self._progress, self._terms, self._states)
@@ -329,9 +356,12 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._configs["wind"][vehicle] = np.asarray(wind_world, dtype=np.float64)
 
     def _compiled_step(self) -> None:
-        if COMPILED:
+        if self.num_threads == 1:
+            step_all = _step_all_serial
+        else:
             numba.set_num_threads(self.num_threads)
-        _step_all(
+            step_all = _step_all_parallel
+        step_all(
             self._handles,
             self._layout,
             self._constants,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 
@@ -62,6 +63,25 @@ def test_same_episodes_as_single_envs(action_type, randomize):
             np.testing.assert_allclose(obs[i], o, atol=1e-9, err_msg=where)
             assert_info_equal(inf, info, i, where)
     assert resets >= 2 * N
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads")
+def test_one_thread_and_two_step_the_same_episodes():
+    """The serial loop (one thread) and the parallel one (two) give the same bits, parked vehicles too."""
+    kwargs = dict(randomize=True, max_episode_seconds=0.4)
+    vecs = [PerchVectorEnv(num_envs=6, num_threads=threads, **kwargs) for threads in (1, 2)]
+    first = [vec.reset(seed=5)[0] for vec in vecs]
+    np.testing.assert_array_equal(first[0], first[1])
+    rng = np.random.default_rng(3)
+    for step in range(90):  # 40-step episodes: autoresets on both
+        if step == 30:
+            for vec in vecs:
+                vec.park(2)
+        actions = (np.array([0.45, 0.0, 0.0, 0.0]) + rng.normal(0.0, 0.3, (6, 4))).astype(np.float32)
+        (obs_a, r_a, te_a, tr_a, _), (obs_b, r_b, te_b, tr_b, _) = (vec.step(actions) for vec in vecs)
+        np.testing.assert_array_equal(obs_a, obs_b, err_msg=f"step {step}")
+        np.testing.assert_array_equal(r_a, r_b, err_msg=f"step {step}")
+        assert te_a.tolist() == te_b.tolist() and tr_a.tolist() == tr_b.tolist(), f"step {step}"
 
 
 def test_vector_api_and_spaces():

@@ -92,6 +92,6 @@ def test_each_compile_group_compiles_its_kernels(index):
     from perch_gym.baselines.scripted import planner_kernel
 
     compile_group(index + len(COMPILE_GROUPS))  # the index wraps around the groups
-    kernels = [vector._step_all] if index == 0 else [kernel.control_step, planner_kernel.objective]
+    kernels = [vector._step_all_serial] if index == 0 else [kernel.control_step, planner_kernel.objective]
     for dispatcher in kernels:
         assert dispatcher.signatures, f"{dispatcher.py_func.__name__} has no compiled signature"
