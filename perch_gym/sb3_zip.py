@@ -24,8 +24,9 @@ from typing import Any
 from perch_gym.hyperparams import perch_spaces
 from perch_gym.sbx_zip import SBX_ALGORITHMS, is_sbx_zip, load_sbx_model, sbx_algorithm, sbx_class
 
-# TQC: sb3-contrib's; sbx_*: SBX's, in JAX (perch_gym.sbx_zip; the train extra installs both).
-SB3_ALGORITHMS = ("ppo", "sac", "td3", "tqc")
+# TQC and RecurrentPPO: sb3-contrib's; sbx_*: SBX's, in JAX (perch_gym.sbx_zip; the train
+# extra installs both).
+SB3_ALGORITHMS = ("ppo", "sac", "td3", "tqc", "recurrentppo")
 ALGORITHMS = SB3_ALGORITHMS + tuple(SBX_ALGORITHMS)
 SERIALIZED = ":serialized:"
 # Where each algorithm's MlpPolicy class lives, and a data entry only that algorithm saves.
@@ -34,13 +35,18 @@ _POLICY_MODULE = {
     "sac": "stable_baselines3.sac.policies",
     "td3": "stable_baselines3.td3.policies",
     "tqc": "sb3_contrib.tqc.policies",
+    "recurrentppo": "sb3_contrib.common.recurrent.policies",
 }
 _OWN_ENTRY = {
     "ppo": "clip_range",
     "sac": "target_entropy",
     "td3": "policy_delay",
     "tqc": "top_quantiles_to_drop_per_net",
+    "recurrentppo": "clip_range",
 }
+# The policy alias each algorithm's zips are rebuilt with (an LSTM in front of RecurrentPPO's MLP).
+_POLICY_ALIAS = {"recurrentppo": "MlpLstmPolicy"}
+_CONTRIB = {"tqc": "TQC", "recurrentppo": "RecurrentPPO"}
 # Entries whose saved value only matters inside a learn() call that resets them, or that SB3 rebuilds.
 _RESET_ON_LEARN = (
     "_last_obs",
@@ -129,17 +135,17 @@ def check_weights(path: Path | str) -> None:
 
 
 def algorithm_class(algo: str) -> type:
-    """The class of ``algo`` (one of :data:`ALGORITHMS`): SB3's, or sb3-contrib's for TQC."""
+    """The class of ``algo`` (one of :data:`ALGORITHMS`): SB3's, or sb3-contrib's for TQC and RecurrentPPO."""
     if algo not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}; got {algo!r}")
     if algo in SBX_ALGORITHMS:
         return sbx_class(algo)
-    if algo == "tqc":
+    if algo in _CONTRIB:
         try:
-            from sb3_contrib import TQC
+            import sb3_contrib
         except ImportError:
-            raise ValueError("TQC needs sb3-contrib: pip install 'perch_gym[train]'") from None
-        return TQC
+            raise ValueError(f"{_CONTRIB[algo]} needs sb3-contrib: pip install 'perch_gym[train]'") from None
+        return getattr(sb3_contrib, _CONTRIB[algo])
     import stable_baselines3 as sb3
 
     return getattr(sb3, algo.upper())
@@ -156,7 +162,7 @@ def algorithm_in_zip(path: Path | str, data: dict[str, Any] | None = None) -> st
         if module == _POLICY_MODULE[algo] and _OWN_ENTRY[algo] in data:
             return algo
     raise ValueError(
-        f"{path} holds no PPO, SAC, TD3 or TQC model (its policy class comes from {module!r}); "
+        f"{path} holds no model perch_gym loads (its policy class comes from {module!r}); "
         f"perch_gym loads {', '.join(a.upper() for a in ALGORITHMS)}"
     )
 
@@ -204,7 +210,7 @@ def safe_objects(
         if not (isinstance(saved, dict) and SERIALIZED in saved):
             continue
         if key == "policy_class":
-            objects[key] = algorithm_class(algo).policy_aliases["MlpPolicy"]
+            objects[key] = algorithm_class(algo).policy_aliases[_POLICY_ALIAS.get(algo, "MlpPolicy")]
         elif key in ("observation_space", "action_space"):
             space = observation_space if key == "observation_space" else action_space
             _check_space(path, key, saved, space)
@@ -276,7 +282,7 @@ def load_model(
         allow_pickle: let SB3 unpickle the zip's entries (only for files the user made).
 
     Raises:
-        ValueError: naming the file: not an SB3 zip, not PPO/SAC/TD3/TQC, another algorithm than
+        ValueError: naming the file: not an SB3 zip, none of :data:`ALGORITHMS`, another algorithm than
             ``algorithm``, an entry that would need unpickling, or weights that do not fit.
 
     """

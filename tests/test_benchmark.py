@@ -338,7 +338,7 @@ def test_a_wrong_algorithm_file_is_named_and_the_good_policy_is_written(tmp_path
     argv += ["--episode-seconds", "0.5", "--workers", "1", "--no-video", "--out", str(tmp_path / "out")]
     assert main(argv) == benchmark.EXIT_POLICY_ERROR
     stderr = capsys.readouterr().err
-    assert "ppo_really_a2c.zip holds no PPO, SAC, TD3 or TQC model" in stderr and "Traceback" not in stderr
+    assert "ppo_really_a2c.zip holds no model perch_gym loads" in stderr and "Traceback" not in stderr
     assert "sac_carded.zip holds a SAC model, but its card" in stderr and "sac_carded.json" in stderr
     results = json.loads((tmp_path / "out" / "results.json").read_text())
     assert [r["policy"] for r in results["records"]] == [PPO]

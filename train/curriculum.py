@@ -194,8 +194,8 @@ class CurriculumCallback(BaseCallback):
 
         class _Policy:  # SB3's predict on raw observations, through the training statistics
             @staticmethod
-            def predict(obs, deterministic=True):
-                return model.predict(normalise(obs), deterministic=deterministic)
+            def predict(obs, state=None, episode_start=None, deterministic=True):
+                return model.predict(normalise(obs), state, episode_start, deterministic)
 
         kwargs = {**self._env_kwargs, **self._stage_start()}
         result = evaluate(_Policy, self._env_id, self.curriculum.eval_episodes, self._eval_seed, **kwargs)

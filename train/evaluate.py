@@ -35,9 +35,13 @@ def evaluate(
     perched_power: list[float] = []
     hover = float(np.mean(info["hover_power_w"]))
     steps = np.zeros(n, dtype=int)
+    # SB3's recurrent protocol: a recurrent policy's memory travels in `state` and is
+    # cleared where a vehicle's episode starts (a feed-forward policy returns None).
+    state, starts = None, np.ones(n, dtype=bool)
     while np.any(counted < quota):
-        actions, _ = policy.predict(obs, deterministic=True)
+        actions, state = policy.predict(obs, state, starts, deterministic=True)
         obs, _, terminated, truncated, info = envs.step(actions)
+        starts = terminated | truncated
         steps += 1
         running = counted < quota
         perched_power.extend(info["power_w"][info["perched"] & running].tolist())

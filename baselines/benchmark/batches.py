@@ -32,10 +32,11 @@ from perch_gym.baselines.benchmark.episodes import (
     is_factory_source,
     one_thread,
     perch_deadline,
-    policy_factory,
     run_task,
+    shared_policy,
 )
 from perch_gym.baselines.benchmark.metrics import Trace, decimated_path, episode_metrics
+from perch_gym.memory import VehicleMemory, is_recurrent
 
 BATCHED_KINDS = ("nominal", "gust", HOVER_REFERENCE)
 # The keys of a step's info that the traces and the gust tests read.
@@ -103,10 +104,12 @@ class _Pilots:
     """Who flies a batch: one shared SB3 policy (one batched predict) or one policy per vehicle."""
 
     def __init__(self, source: str, vec: Any) -> None:
-        self.shared = None if is_factory_source(source) else policy_factory(source)(None)
+        self.shared = None if is_factory_source(source) else shared_policy(source)
         if self.shared is None:
             factory = import_factory(source)
             self.each = [factory(env) for env in vec.envs]  # built before the reset, as per episode
+        elif is_recurrent(self.shared):  # each vehicle its own memory, as each episode alone
+            self.shared = VehicleMemory(self.shared, vec.num_envs)
 
     def act(self, obs: np.ndarray, flying: np.ndarray, first: bool, profile: dict[str, float]) -> tuple:
         """Actions for every vehicle (zeros for the parked) and each one's ``predict`` time, s.
@@ -119,7 +122,7 @@ class _Pilots:
         start = time.perf_counter()
         if self.shared is not None:
             starts = np.full(len(rows), first)
-            batch, _ = self.shared.predict(obs[rows], None, starts, True)
+            batch, _ = self.shared.predict(obs[rows], None, starts, True, **self._rows(rows))
             actions[rows] = np.asarray(batch, dtype=np.float32).reshape(len(rows), 4)
             walls[rows] = (time.perf_counter() - start) / max(len(rows), 1)
         else:
@@ -128,6 +131,10 @@ class _Pilots:
                 _add_planning(self.each[i], profile)
         profile["predict_s"] += time.perf_counter() - start
         return actions, walls
+
+    def _rows(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Which vehicles the rows are: a recurrent policy's memory needs them (only those flying act)."""
+        return {"vehicles": rows} if isinstance(self.shared, VehicleMemory) else {}
 
 
 def _add_planning(policy: Any, profile: dict[str, float]) -> None:

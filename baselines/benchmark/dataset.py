@@ -173,8 +173,10 @@ def fly_episode(env: Any, policy: Any, seed: int, incline: float, episode_id: in
         policy.reset()
     observations, actions, rewards, terminations, truncations = [obs], [], [], [], []
     infos = [_selected_info(info)]
+    state, start = None, True  # a recurrent policy's memory (SB3's protocol), cleared at the start
     while True:
-        action, _ = policy.predict(obs, deterministic=True)
+        action, state = policy.predict(obs, state, np.array([start]), deterministic=True)
+        start = False
         applied = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)  # as the env applies it
         obs, reward, terminated, truncated, info = env.step(applied)
         observations.append(obs)

@@ -72,7 +72,7 @@ class EpisodeTask:
         return dataclasses.asdict(self)
 
 
-_POLICIES: dict[str, Any] = {}  # per process: an SB3 policy is loaded once and is stateless
+_POLICIES: dict[str, Any] = {}  # per process: an SB3 policy is loaded once (its memory is kept apart)
 PREDICT_ROWS = 16  # an SB3 policy always predicts blocks of this many observations (see BlockPredictor)
 
 
@@ -92,7 +92,11 @@ class BlockPredictor:
         self.policy = policy
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """SB3's ``predict`` for ``(32,)`` or ``(n, 32)``: actions ``(4,)`` or ``(n, 4)``, ``state``."""
+        """SB3's ``predict`` for ``(32,)`` or ``(n, 32)``: actions ``(4,)`` or ``(n, 4)``, and the state.
+
+        A recurrent policy's ``state`` (vehicles on axis 1, :mod:`perch_gym.memory`)
+        is padded and split into the same blocks as the observations.
+        """
         obs = np.asarray(observation, dtype=np.float32)
         rows = obs.reshape(-1, obs.shape[-1])
         padded = np.zeros((-(-len(rows) // PREDICT_ROWS) * PREDICT_ROWS, rows.shape[1]), dtype=np.float32)
@@ -100,10 +104,36 @@ class BlockPredictor:
         starts = np.zeros(len(padded), dtype=bool)
         if episode_start is not None:
             starts[: len(rows)] = np.asarray(episode_start, dtype=bool).reshape(-1)
+        states = _padded_state(state, len(padded))
         blocks = [slice(k, k + PREDICT_ROWS) for k in range(0, len(padded), PREDICT_ROWS)]
-        actions = [self.policy.predict(padded[b], state, starts[b], deterministic)[0] for b in blocks]
-        actions = np.concatenate(actions)[: len(rows)]
+        results = [
+            self.policy.predict(
+                padded[b],
+                None if states is None else tuple(s[:, b] for s in states),
+                starts[b],
+                deterministic,
+            )
+            for b in blocks
+        ]
+        actions = np.concatenate([action for action, _ in results])[: len(rows)]
+        if states is not None:
+            state = tuple(
+                np.concatenate(parts, axis=1)[:, : len(rows)] for parts in zip(*(s for _, s in results))
+            )
         return (actions if obs.ndim == 2 else actions[0]), state
+
+
+def _padded_state(state: Any, rows: int) -> tuple[np.ndarray, ...] | None:
+    """A recurrent state (vehicles on axis 1) padded with zeros to ``rows`` vehicles; None stays None."""
+    if state is None:
+        return None
+    padded = []
+    for part in state:
+        part = np.asarray(part, dtype=np.float32)
+        full = np.zeros((part.shape[0], rows, *part.shape[2:]), dtype=np.float32)
+        full[:, : part.shape[1]] = part
+        padded.append(full)
+    return tuple(padded)
 
 
 def is_factory_source(source: str) -> bool:
@@ -117,15 +147,29 @@ def import_factory(source: str):
     return getattr(importlib.import_module(module), name)
 
 
-def policy_factory(source: str):
-    """A function env -> policy for a task's ``source`` (factories build one policy per env)."""
-    if is_factory_source(source):
-        return import_factory(source)
+def shared_policy(source: str) -> BlockPredictor:
+    """The SB3 policy of a file ``source``, loaded once per process."""
     if source not in _POLICIES:
         from perch_gym.policies import load_policy
 
         _POLICIES[source] = BlockPredictor(load_policy(source))
-    loaded = _POLICIES[source]
+    return _POLICIES[source]
+
+
+def policy_factory(source: str):
+    """A function env -> policy for a task's ``source`` (factories build one policy per env).
+
+    A loaded policy is shared by every env; a recurrent one gets a fresh memory
+    per env (:class:`perch_gym.memory.VehicleMemory`), as a scripted policy is built
+    afresh.
+    """
+    if is_factory_source(source):
+        return import_factory(source)
+    from perch_gym.memory import VehicleMemory, is_recurrent
+
+    loaded = shared_policy(source)
+    if is_recurrent(loaded):
+        return lambda env: VehicleMemory(loaded)
     return lambda env: loaded
 
 

@@ -1,0 +1,137 @@
+"""Recurrent policies: loaded without pickles, their memory carried per vehicle wherever they fly."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+sb3_contrib = pytest.importorskip("sb3_contrib")
+
+from perch_gym.baselines.benchmark.episodes import BlockPredictor, EpisodeTask, policy_factory, run_task  # noqa: E402
+from perch_gym.memory import VehicleMemory, initial_state, is_recurrent  # noqa: E402
+from perch_gym.policies import load_policy  # noqa: E402
+from perch_gym.sb3_zip import algorithm_in_zip  # noqa: E402
+from perch_gym.train.evaluate import evaluate  # noqa: E402
+from tests.helpers import CEILING  # noqa: E402
+from tests.test_batches import cell, fly_both  # noqa: E402
+
+HIDDEN = 16
+HOVER_ACTION = np.array([0.45, 0.0, 0.0, 0.0], dtype=np.float32)  # attitude actions: about a hover
+
+
+@pytest.fixture(scope="module")
+def recurrent_zip(tmp_path_factory):
+    """An untrained RecurrentPPO whose mean action is a hover nudged by its LSTM, with a card."""
+    import torch
+
+    from perch_gym.sb3 import make_perch_vec_env
+
+    folder = tmp_path_factory.mktemp("recurrent")
+    venv = make_perch_vec_env(CEILING, n_envs=2, seed=0, action_type="attitude")
+    policy_kwargs = dict(lstm_hidden_size=HIDDEN, net_arch=[16])
+    model = sb3_contrib.RecurrentPPO("MlpLstmPolicy", venv, seed=3, device="cpu", policy_kwargs=policy_kwargs)
+    with torch.no_grad():
+        model.policy.action_net.weight.mul_(0.6)
+        model.policy.action_net.bias.copy_(torch.as_tensor(HOVER_ACTION))
+    path = folder / "rppo_PerchCeiling-v0.zip"
+    model.save(path)
+    venv.close()
+    card = {
+        "env_id": CEILING,
+        "env_kwargs": {"action_type": "attitude"},
+        "algorithm": "recurrentppo",
+        "hyperparameters": {"policy": "MlpLstmPolicy", "policy_kwargs": str(policy_kwargs)},
+    }
+    path.with_suffix(".json").write_text(json.dumps(card))
+    return path
+
+
+def test_a_recurrent_zip_loads_without_pickles_and_acts_as_sb3_loads_it(recurrent_zip):
+    with zipfile.ZipFile(recurrent_zip) as archive:
+        assert '":serialized:"' in archive.read("data").decode()  # SB3 pickled some entries
+    assert algorithm_in_zip(recurrent_zip) == "recurrentppo"
+    safe = load_policy(recurrent_zip)
+    pickled = sb3_contrib.RecurrentPPO.load(recurrent_zip, device="cpu")
+    assert is_recurrent(safe) and not is_recurrent(load_policy("ppo_PerchCeiling-v0"))
+    obs = np.random.default_rng(0).uniform(-1.0, 1.0, (3, 32)).astype(np.float32)
+    state, pickled_state = None, None
+    for step in range(4):  # the state carried from call to call, as SB3 carries it
+        starts = np.array([step == 0] * 3)
+        action, state = safe.predict(obs, state, starts, True)
+        expected, pickled_state = pickled.predict(obs, pickled_state, starts, deterministic=True)
+        np.testing.assert_array_equal(action, expected)
+        np.testing.assert_array_equal(state[0], pickled_state[0])
+    assert state[0].shape == (1, 3, HIDDEN) and len(state) == 2
+
+
+def test_episode_start_clears_a_vehicles_memory_and_only_its_own(recurrent_zip):
+    policy = load_policy(recurrent_zip)
+    obs = np.random.default_rng(1).uniform(-1.0, 1.0, (2, 32)).astype(np.float32)
+    _, state = policy.predict(obs, None, np.array([True, True]), True)
+    fresh, _ = policy.predict(obs, None, np.array([True, True]), True)
+    carried, _ = policy.predict(obs, state, np.array([False, False]), True)
+    restarted, _ = policy.predict(obs, state, np.array([True, False]), True)
+    assert np.abs(carried - fresh).max() > 1e-4  # the memory changes the action
+    np.testing.assert_array_equal(restarted[0], fresh[0])  # cleared where its episode starts
+    np.testing.assert_array_equal(restarted[1], carried[1])
+
+
+def test_vehicle_memory_keeps_each_vehicles_state_when_only_some_fly(recurrent_zip):
+    """Three vehicles, the middle one stopped after two steps: the others act as if it never was."""
+    policy = BlockPredictor(load_policy(recurrent_zip))
+    rng = np.random.default_rng(2)
+    obs = rng.uniform(-1.0, 1.0, (5, 3, 32)).astype(np.float32)
+    together = VehicleMemory(policy, 3)
+    alone = [VehicleMemory(policy, 1) for _ in range(3)]
+    for step in range(5):
+        rows = np.array([0, 1, 2]) if step < 2 else np.array([0, 2])
+        starts = np.full(len(rows), step == 0)
+        actions, _ = together.predict(obs[step, rows], None, starts, True, vehicles=rows)
+        for row, vehicle in enumerate(rows):
+            single, _ = alone[vehicle].predict(obs[step, vehicle], None, np.array([step == 0]), True)
+            np.testing.assert_array_equal(actions[row], single, err_msg=f"step {step} vehicle {vehicle}")
+    with pytest.raises(ValueError, match="vehicles must give one index in \\[0, 2\\]"):
+        together.predict(obs[0, :2], None, None, True, vehicles=np.array([0, 3]))
+    with pytest.raises(ValueError, match="needs a recurrent policy"):
+        VehicleMemory(load_policy("ppo_PerchCeiling-v0"))
+    assert initial_state(load_policy("ppo_PerchCeiling-v0"), 4) is None
+
+
+def test_a_recurrent_policy_flies_in_a_batch_the_per_episode_episodes(recurrent_zip):
+    source = str(recurrent_zip)
+    nominal = cell("rppo", source, "attitude", 0.0, "nominal", 3, episode_seconds=1.0)
+    nominal += cell("rppo", source, "attitude", 90.0, "nominal", 2, episode_seconds=1.0)
+    fly_both(nominal)
+    fly_both(cell("rppo", source, "attitude", 0.0, "gust", 2, episode_seconds=1.0, gust_seconds=0.3))
+    # Each episode's memory is its own: a policy that forgot at every step flies another episode.
+    task = EpisodeTask("rppo", source, "attitude", 0.0, "nominal", 0, 7, True, 1.0, keep_path=True)
+    forgetful = policy_factory(source)(None)
+    predict = forgetful.predict
+    forgetful.predict = lambda obs, state, start, det: predict(obs, state, np.array([True]), det)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(
+            "perch_gym.baselines.benchmark.episodes.policy_factory", lambda s: lambda env: forgetful
+        )
+        forgot = run_task(task)
+    assert forgot["path"] != run_task(task)["path"]
+
+
+def test_evaluate_carries_the_state_and_clears_it_at_each_episode_start(recurrent_zip):
+    policy = load_policy(recurrent_zip)
+    calls = []
+    predict = policy.predict
+
+    def recording(obs, state=None, episode_start=None, deterministic=True):
+        calls.append((state is None, np.array(episode_start, dtype=bool)))
+        return predict(obs, state, episode_start, deterministic)
+
+    policy.predict = recording
+    result = evaluate(policy, None, 4, seed=5, n_envs=2, max_episode_seconds=0.3)
+    assert result["episodes"] == 4
+    assert calls[0][0] and calls[0][1].all()  # a fresh memory for the first episodes
+    assert not any(missing for missing, _ in calls[1:])  # then always the carried state
+    restarts = sum(int(starts.sum()) for _, starts in calls[1:])
+    assert restarts >= 2  # every vehicle's second episode started afresh
