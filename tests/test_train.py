@@ -22,6 +22,7 @@ SMALL = {
     "ppo": ["--timesteps", "1024", "--n-envs", "2"],
     "sac": ["--timesteps", "600", "--n-envs", "2"],
     "td3": ["--timesteps", "600", "--n-envs", "2"],
+    "recurrentppo": ["--timesteps", "512", "--n-envs", "2"],
 }
 
 
@@ -29,7 +30,9 @@ def small_hyperparams(tmp_path, algo):
     """The shipped YAML block with sizes a test can afford."""
     block = load_hyperparams(algo, "perch_gym/PerchCeiling-v0")
     block.update(
-        {"n_steps": 256, "batch_size": 128} if algo == "ppo" else {"learning_starts": 100, "batch_size": 64}
+        {"n_steps": 256, "batch_size": 128}
+        if algo in ("ppo", "recurrentppo")
+        else {"learning_starts": 100, "batch_size": 64}
     )
     path = tmp_path / f"{algo}.yml"
     import yaml
@@ -57,7 +60,7 @@ def ppo_run(tmp_path_factory):
     return train(run_args(tmp, "ppo")), tmp / "ppo"
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrentppo"])
 def test_trains_saves_reloads_and_predicts(tmp_path, algo, request):
     if algo == "ppo":
         card, out = request.getfixturevalue("ppo_run")
@@ -317,13 +320,20 @@ def test_every_shipped_curriculum_stage_is_a_valid_start():
         )
 
 
-def test_every_reverse_curriculum_stage_is_a_valid_start_and_ends_at_the_task():
+@pytest.mark.parametrize(
+    ("schedule", "env_ids"),
+    [
+        ("curriculum_reverse.yml", ("perch_gym/PerchWall-v0", "perch_gym/PerchGround-v0")),
+        ("curriculum_flip_high.yml", ("perch_gym/PerchGround-v0",)),
+    ],
+)
+def test_every_reverse_curriculum_stage_is_a_valid_start_and_ends_at_the_task(schedule, env_ids):
     from pathlib import Path
 
     from perch_gym.train.curriculum import load_curriculum
 
-    path = Path(perch_gym.train.__file__).parent / "hyperparams" / "curriculum_reverse.yml"
-    for env_id in ("perch_gym/PerchWall-v0", "perch_gym/PerchGround-v0"):
+    path = Path(perch_gym.train.__file__).parent / "hyperparams" / schedule
+    for env_id in env_ids:
         env = gym.make(env_id, randomize=True).unwrapped
         curriculum = load_curriculum(env_id, path)
         start: dict = {}
@@ -348,7 +358,7 @@ class _ConstantModel:
     def get_env(self):
         return self.env
 
-    def predict(self, obs, deterministic=True):
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
         return np.tile(self.action, (len(obs), 1)), None
 
 

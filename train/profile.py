@@ -98,7 +98,8 @@ def profile_run(model: Any, venv: Any, callbacks: Any, profile: Profile) -> None
         inner = inner.venv
     profile.wrap(venv, "step_wait", "env_wrappers")
     profile.wrap(inner, "step_wait", "env_step")
-    forward = "forward" if type(model).__name__ == "PPO" else "_predict"
+    # PPO and RecurrentPPO collect through the policy's forward, the off-policy learners through _predict.
+    forward = "forward" if type(model).__name__ in ("PPO", "RecurrentPPO") else "_predict"
     profile.wrap(model.policy, forward, "policy_forward")
     profile.wrap(model, "train", "updates", on_class=True)  # the model is saved while it trains
     for callback in callbacks.callbacks:
