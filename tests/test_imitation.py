@@ -36,7 +36,7 @@ def test_labels_are_the_pipelines_actions_on_the_visited_states():
     expert = ScriptedPerchPolicy(env)
     # The learner hovers in place (zero collective is no thrust): it flies its own states.
     hover = np.zeros(4, dtype=np.float32)
-    episode = fly_episode(env, expert, seed=5, learner=lambda obs: hover, expert_share=0.0)
+    episode = fly_episode(env, expert, seed=5, learner=lambda obs, first: hover, expert_share=0.0)
     observations, labels = episode["observations"], episode["labels"]
     assert observations.shape == (len(labels), 32) and labels.shape == (len(labels), 4)
     # Replaying the same observations through a fresh pipeline gives the same labels.
@@ -143,3 +143,61 @@ def test_bad_settings_name_the_setting():
         ImitationConfig(hold_labels="timers")
     with pytest.raises(ValueError, match="hold_margin"):
         ImitationConfig(hold_margin=-0.1)
+
+
+def _episodes_only_memory_can_label(rng, count: int, steps: int):
+    """Episodes whose every label is half the sign of the first observation's feature 0; the rest is noise."""
+    episodes = []
+    for _ in range(count):
+        obs = rng.normal(scale=0.3, size=(steps, 32)).astype(np.float32)
+        sign = rng.choice([-1.0, 1.0])
+        obs[0, 0] = 2.0 * sign
+        episodes.append((obs, np.full((steps, 4), 0.5 * sign, dtype=np.float32)))
+    return episodes
+
+
+def test_the_lstm_fit_learns_a_label_that_only_memory_can_give():
+    # One observation alone says nothing after the first step, so the best network without
+    # memory predicts 0 there (mean squared error 0.25). Windows of 10 of the 30 steps: the
+    # memory must pass from window to window. Checked on episodes the fit has not seen.
+    sb3_contrib = pytest.importorskip("sb3_contrib")
+
+    from perch_gym.sb3 import make_perch_vec_env
+    from perch_gym.train.sequence_fit import fit_recurrent_actor
+
+    venv = make_perch_vec_env("perch_gym/PerchWall-v0", n_envs=1, seed=0)
+    kwargs = {"lstm_hidden_size": 32, "net_arch": [32]}
+    model = sb3_contrib.RecurrentPPO("MlpLstmPolicy", venv, device="cpu", seed=0, policy_kwargs=kwargs)
+    rng = np.random.default_rng(0)
+    loss = fit_recurrent_actor(
+        model, lambda o: o, _episodes_only_memory_can_label(rng, 256, 30), epochs=30, batch_episodes=32,
+        window=10, learning_rate=3e-3, perched_weight=1.0, seed=0,
+    )  # fmt: skip
+    assert loss < 0.02
+    # Flown step by step through predict, with the state carried, on new episodes.
+    errors = []
+    for obs, labels in _episodes_only_memory_can_label(rng, 8, 30):
+        state = None
+        for t in range(len(obs)):
+            action, state = model.predict(obs[t : t + 1], state, np.array([t == 0]), deterministic=True)
+            errors.append(float(np.mean((action[0] - labels[t]) ** 2)))
+    assert np.mean(errors[1:]) < 0.03 < 0.25
+
+
+def test_an_lstm_student_resumes_with_its_episodes_and_saves_a_recurrent_policy(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    from perch_gym.memory import is_recurrent
+
+    card = imitate(small_run(tmp_path, "--student", "lstm", "--rounds", "1", "--first-epochs", "2"))
+    out = tmp_path / "run"
+    assert card["sb3_class"] == "recurrentppo" and "truncated back-propagation" in card["method"]
+    imitate(build_parser().parse_args(["--out", str(out), "--resume", "--rounds", "2", "--final-episodes", "1"]))
+    state = json.loads((out / "state.json").read_text())
+    data = np.load(out / "data.npz")
+    # Round 0's 2 episodes and one per round: each episode's length kept, summing to the states.
+    assert len(data["episode_lengths"]) == 2 + 2 and data["episode_lengths"].sum() == state["samples"]
+    assert state["config"]["student"] == "lstm"
+    policy = load_policy(out / "model.zip")
+    assert is_recurrent(policy)
+    action, memory = policy.predict(np.zeros((3, 32), dtype=np.float32), None, np.ones(3, bool))
+    assert action.shape == (3, 4) and memory[0].shape[1] == 3

@@ -11,11 +11,14 @@ phase machine running on the visited observations, so its labels are the
 corrections it would make from there.
 
 The network is the actor of an SB3 ``PPO`` ``MlpPolicy`` (its mean action,
-fitted by least squares), with the observation normalisation in a
-``VecNormalize`` file beside it, so the result loads with
-:func:`perch_gym.policies.load_policy` and is fine-tuned by
-``perch-gym train --init-from``. One run lives in one folder (``--out``):
-``data.npz`` (every labelled state), ``state.json``, ``progress.csv`` (the
+fitted by least squares), or with ``--student lstm`` of an sb3-contrib
+``RecurrentPPO`` (an LSTM before the MLP, fitted over whole episodes by
+truncated back-propagation through time, :mod:`.sequence_fit`), with the
+observation normalisation in a ``VecNormalize`` file beside it, so the result
+loads with :func:`perch_gym.policies.load_policy` and is fine-tuned by
+``perch-gym train --init-from`` (``--algo recurrentppo`` for the LSTM).
+One run lives in one folder (``--out``): ``data.npz`` (every labelled state
+and each episode's length), ``state.json``, ``progress.csv`` (the
 same columns as a training run's, one row per round), ``model.zip``,
 ``model.vecnormalize.npz`` and the card ``model.json``, and ``rounds/round_<k>.zip``,
 the network that flew round k (the same normalisation). Every file is written
@@ -60,9 +63,15 @@ from perch_gym.train.run_files import (
     unit_variance_where_constant,
     write_card,
 )
+from perch_gym.train.sequence_fit import fit_recurrent_actor
 from perch_gym.validation import UsageError, check_number, check_option
 
 HYPERPARAMS_FILE = Path(__file__).resolve().parent / "hyperparams" / "ppo_imitation.yml"
+# The students: the SB3 algorithm whose actor is fitted, and its hyperparameter file.
+STUDENTS = {
+    "mlp": ("ppo", HYPERPARAMS_FILE),
+    "lstm": ("recurrentppo", HYPERPARAMS_FILE.with_name("recurrentppo_imitation.yml")),
+}
 DEFAULT_ENV = "perch_gym/PerchWall-v0"
 DEFAULT_ENV_KWARGS = {"action_type": "rates", "randomize": True}
 # Seeds of the episodes flown while imitating start here (plus 100,000 per --seed),
@@ -72,7 +81,16 @@ STATE_FILE = "state.json"
 # The arguments --resume takes from state.json (the others, --rounds among them, stay the
 # command line's), and those of them that runs made before --perched-weight and --dataset lack.
 RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episodes", "episodes_per_round")
-RESUMED_IF_SAVED = ("perched_weight", "dataset", "hold_labels", "hold_margin", "hold_slide_gain")
+RESUMED_IF_SAVED = (
+    "perched_weight", "dataset", "hold_labels", "hold_margin", "hold_slide_gain", "student", "window",
+    "mixed_rounds", "expert_share", "share_step", "share_floor", "first_epochs", "epochs", "lr_decay",
+)  # fmt: skip
+# The schedule's fields that have a command-line option of the same name.
+SCHEDULE_OPTIONS = (
+    "rounds", "expert_episodes", "episodes_per_round", "mixed_rounds", "expert_share", "share_step",
+    "share_floor", "first_epochs", "epochs", "lr_decay", "perched_weight", "hold_labels", "hold_margin",
+    "hold_slide_gain", "student", "window", "max_minutes",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -84,10 +102,14 @@ class ImitationConfig:
         expert_episodes: the pipeline's own episodes of round 0.
         episodes_per_round: episodes flown by the network in each later round.
         mixed_rounds: in this many first rounds, each step is flown by the
-            pipeline with probability ``expert_share`` (early networks crash
-            within a second and would show the pipeline few useful states).
-        expert_share: that probability.
+            pipeline with a probability (early networks crash within a second
+            and would show the pipeline few useful states): ``expert_share``
+            in round 1, ``share_step`` less in each round after, never below
+            ``share_floor``; after them, ``share_floor``.
+        expert_share, share_step, share_floor: that probability's schedule.
         first_epochs, epochs: passes over the data in round 0 and in later rounds.
+        lr_decay: the learning rate of round r's fit is ``learning_rate * lr_decay**(r - 1)``.
+        max_minutes: no new round starts once the run's wall clock has passed this (then the final fit).
         batch_size, learning_rate: the Adam fit of the mean action.
         final_epochs, halve_every: after the last round, a longer fit on all
             the data with the learning rate halved every ``halve_every``
@@ -105,6 +127,9 @@ class ImitationConfig:
         hold_slide_gain: with ``hindsight`` labels, > 0 labels every
             four-pad state below 0.3 m/s with the hold plus this many times
             the speed (per m/s) instead of a sharp step to the push.
+        student: ``"mlp"`` (PPO's MlpPolicy) or ``"lstm"`` (RecurrentPPO's MlpLstmPolicy).
+        batch_episodes, window: the LSTM's fit: whole episodes per batch, and
+            steps per back-propagation window (``batch_size`` is the MLP's).
 
     """
 
@@ -113,8 +138,12 @@ class ImitationConfig:
     episodes_per_round: int = 20
     mixed_rounds: int = 2
     expert_share: float = 0.3
+    share_step: float = 0.0
+    share_floor: float = 0.0
     first_epochs: int = 30
     epochs: int = 8
+    lr_decay: float = 1.0
+    max_minutes: float = 1e6
     batch_size: int = 1024
     learning_rate: float = 1e-3
     final_epochs: int = 30
@@ -123,6 +152,9 @@ class ImitationConfig:
     hold_labels: str = "pipeline"
     hold_margin: float = 0.0
     hold_slide_gain: float = 0.0
+    student: str = "mlp"
+    batch_episodes: int = 8
+    window: int = 100
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -135,17 +167,31 @@ class ImitationConfig:
             ("halve_every", 1, 10_000),
             ("epochs", 1, 10_000),
             ("batch_size", 1, 1_000_000),
+            ("batch_episodes", 1, 10_000),
+            ("window", 1, 100_000),
         ):
             value = getattr(self, name)
             if not (isinstance(value, int) and lo <= value <= hi):
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
         check_number("expert_share", self.expert_share, 0.0, 1.0)
+        check_number("share_step", self.share_step, 0.0, 1.0)
+        check_number("share_floor", self.share_floor, 0.0, 1.0)
+        check_number("lr_decay", self.lr_decay, 0.01, 1.0)
+        check_number("max_minutes", self.max_minutes, 0.1, 1e6)
         check_number("learning_rate", self.learning_rate, 1e-7, 1.0)
         check_number("perched_weight", self.perched_weight, 1e-3, 1.0)
         if self.hold_labels not in HOLD_LABELS:
             raise ValueError(f"hold_labels must be one of {HOLD_LABELS}, got {self.hold_labels!r}")
         check_number("hold_margin", self.hold_margin, 0.0, 0.5)
         check_number("hold_slide_gain", self.hold_slide_gain, 0.0, 100.0)
+        if self.student not in STUDENTS:
+            raise ValueError(f"student must be one of {tuple(STUDENTS)}, got {self.student!r}")
+
+    def expert_share_in(self, round_number: int) -> float:
+        """The probability that the pipeline flies a step of round ``round_number`` (1, 2, ...)."""
+        if round_number > self.mixed_rounds:
+            return self.share_floor
+        return max(self.share_floor, self.expert_share - self.share_step * (round_number - 1))
 
 
 def fly_episode(
@@ -159,19 +205,22 @@ def fly_episode(
     """One episode: every observation with the pipeline's action for it; who flies is the rule below.
 
     Each step is flown by the pipeline with probability ``expert_share`` and
-    otherwise by ``learner`` (a function of the observation); without a
-    learner the pipeline flies throughout.
+    otherwise by ``learner``, a function of the observation and whether it is
+    the episode's first; without a learner the pipeline flies throughout. The
+    learner sees every observation, also where the pipeline flies, so that a
+    recurrent one's memory follows the whole episode.
     """
     obs, _ = env.reset(seed=int(seed))
     expert.reset()
     observations, labels, episode_return = [], [], 0.0
     while True:
         label, _ = expert.predict(obs)
+        own = None if learner is None else learner(obs, not observations)
         observations.append(np.asarray(obs, dtype=np.float32))
         labels.append(np.asarray(label, dtype=np.float32))
         flown = label
         if learner is not None and (expert_share <= 0.0 or rng.random() >= expert_share):
-            flown = learner(obs)
+            flown = own
         obs, reward, terminated, truncated, info = env.step(flown)
         episode_return += float(reward)
         if terminated or truncated:
@@ -291,6 +340,19 @@ def _round_zero_from_dataset(args: argparse.Namespace) -> list[dict[str, Any]]:
     return episodes
 
 
+# The rounds' schedule, as options: (field of ImitationConfig, type, help).
+_SCHEDULE_HELP = (
+    ("mixed_rounds", int, "rounds in which the pipeline flies a share of the steps"),
+    ("expert_share", float, "the pipeline's share of the steps in round 1, in [0, 1]"),
+    ("share_step", float, "how much less the pipeline's share is in each mixed round after the first"),
+    ("share_floor", float, "the least share of the pipeline, also after the mixed rounds, in [0, 1]"),
+    ("first_epochs", int, "passes over the data in round 1's fit"),
+    ("epochs", int, "passes over the data in each later round's fit"),
+    ("lr_decay", float, "round r's fit has the learning rate times lr_decay^(r-1), in [0.01, 1]"),
+    ("max_minutes", float, "no new round starts after this much wall clock (then the final fit)"),
+)
+
+
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
     """The arguments of ``perch-gym imitate``."""
     parser = parser or argparse.ArgumentParser(
@@ -314,20 +376,30 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         "--expert-episodes (--rounds 0: behaviour cloning from it alone)",
     )
     parser.add_argument(
-        "--hyperparams", default=None, help=f"rl-zoo3-format YAML (default: {HYPERPARAMS_FILE.name})"
+        "--hyperparams",
+        default=None,
+        help=f"rl-zoo3-format YAML (default: {HYPERPARAMS_FILE.name}; "
+        f"with --student lstm, {STUDENTS['lstm'][1].name})",
     )
     parser.add_argument(
-        "--rounds", type=int, default=ImitationConfig.rounds,
+        "--rounds",
+        type=int,
+        default=ImitationConfig.rounds,
         help="DAgger rounds after round 0 (0: behaviour cloning of the expert's episodes only)",
     )
     parser.add_argument(
-        "--expert-episodes", type=int, default=ImitationConfig.expert_episodes,
+        "--expert-episodes",
+        type=int,
+        default=ImitationConfig.expert_episodes,
         help="episodes the pipeline flies in round 0",
     )
     parser.add_argument(
         "--episodes-per-round", type=int, default=ImitationConfig.episodes_per_round,
         help="episodes the network flies in each later round, labelled by the pipeline",
     )  # fmt: skip
+    for name, kind, text in _SCHEDULE_HELP:
+        option = "--" + name.replace("_", "-")
+        parser.add_argument(option, type=kind, default=getattr(ImitationConfig, name), help=text)
     parser.add_argument(
         "--perched-weight",
         type=float,
@@ -354,6 +426,18 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
         help="'pipeline' (its actions throughout) or 'hindsight': still four-pad states labelled with "
         "the throttle the pipeline holds at in the end on that vehicle (no timers)",
     )
+    parser.add_argument(
+        "--student",
+        default=ImitationConfig.student,
+        help="the network: 'mlp' (PPO's MlpPolicy) or 'lstm' (sb3-contrib RecurrentPPO: memory, fitted "
+        "over whole episodes by truncated back-propagation through time)",
+    )
+    parser.add_argument(
+        "--window",
+        type=int,
+        default=ImitationConfig.window,
+        help="with --student lstm: steps per back-propagation window",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes and the network")
     parser.add_argument("--out", default="runs/imitate", help="the run's folder")
     parser.add_argument("--resume", action="store_true", help="go on from the last finished round in --out")
@@ -370,7 +454,7 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
     round_zero = _restore_or_start(args, saved)
     config = _checked_config(args)
     out.mkdir(parents=True, exist_ok=True)
-    hyperparams = load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
+    hyperparams = load_hyperparams(STUDENTS[config.student][0], args.env, Path(args.hyperparams_file))
     torch.manual_seed(args.seed)
     run = DaggerRun(args, config, hyperparams)
     if saved is not None:
@@ -378,13 +462,13 @@ def imitate(args: argparse.Namespace) -> dict[str, Any]:
     else:
         run.start(round_zero)
     run.save()
-    while run.flown < config.rounds:
+    while run.flown < config.rounds and run.elapsed() < 60.0 * config.max_minutes:
         run.fly_round()
     if not run.fitted:
         run.final_fit()
     wall = run.elapsed()
     run.close()
-    return write_card(out, run.card(wall), args, "ppo", _card_markdown)
+    return write_card(out, run.card(wall), args, STUDENTS[config.student][0], _card_markdown)
 
 
 def _restore_or_start(args: argparse.Namespace, saved: dict[str, Any] | None) -> list[dict[str, Any]] | None:
@@ -409,9 +493,12 @@ def _restore_or_start(args: argparse.Namespace, saved: dict[str, Any] | None) ->
         args.env = args.env or DEFAULT_ENV
         args.env_kwargs = {**DEFAULT_ENV_KWARGS, **parse_env_kwargs(args.env_kwargs)}
     check_env(args.env, args.env_kwargs)
-    args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_FILE)
+    if args.student not in STUDENTS:
+        raise UsageError(f"--student must be one of {', '.join(STUDENTS)}, got {args.student!r}")
+    algorithm, default_file = STUDENTS[args.student]
+    args.hyperparams_file = str(args.hyperparams or default_file)
     try:
-        load_hyperparams("ppo", args.env, Path(args.hyperparams_file))
+        load_hyperparams(algorithm, args.env, Path(args.hyperparams_file))
     except ValueError as error:
         raise UsageError(f"--hyperparams: {error}") from None
     return dataset_episodes
@@ -421,13 +508,7 @@ def _checked_config(args: argparse.Namespace) -> ImitationConfig:
     """The schedule of ``args``, and its seed and card episodes checked (UsageError naming the option)."""
     try:
         config = ImitationConfig(
-            rounds=args.rounds,
-            expert_episodes=args.expert_episodes,
-            episodes_per_round=args.episodes_per_round,
-            perched_weight=args.perched_weight,
-            hold_labels=args.hold_labels,
-            hold_margin=args.hold_margin,
-            hold_slide_gain=args.hold_slide_gain,
+            **{name: getattr(args, name, getattr(ImitationConfig, name)) for name in SCHEDULE_OPTIONS}
         )
         check_option("--final-episodes", args.final_episodes, 1, 100_000, integer=True)
         check_seed(args.seed)
@@ -460,10 +541,12 @@ class DaggerRun:
         self.expert = ScriptedPerchPolicy(self.env)
         self.seeds = SEED_BASE + 100_000 * args.seed
         self.rng = np.random.default_rng(self.seeds)
+        self.algorithm = STUDENTS[config.student][0]
+        self._memory: Any = None  # the recurrent learner's state in the episode it flies
 
     def start(self, dataset_episodes: list[dict[str, Any]] | None) -> None:
         """Round 0: the pipeline's own episodes (flown now, or a dataset's), which fix the normalisation."""
-        import stable_baselines3 as sb3
+        from perch_gym.sb3_zip import algorithm_class
 
         started = time.perf_counter()
         episodes = dataset_episodes or [
@@ -471,10 +554,12 @@ class DaggerRun:
         ]
         self.observations = np.concatenate([e["observations"] for e in episodes])
         self.labels = np.concatenate([e["labels"] for e in episodes])
+        self.lengths = [len(e["labels"]) for e in episodes]
         self.normalisation = _round_zero_normalisation(self.venv, self.observations, self.hyperparams)
-        kwargs = algorithm_kwargs("ppo", self.hyperparams, self.venv.action_space.shape[0])
+        kwargs = algorithm_kwargs(self.algorithm, self.hyperparams, self.venv.action_space.shape[0])
         policy = self.hyperparams.get("policy", "MlpPolicy")
-        self.model = sb3.PPO(policy, self.normalisation, seed=self.args.seed, device="cpu", **kwargs)
+        model_class = algorithm_class(self.algorithm)
+        self.model = model_class(policy, self.normalisation, seed=self.args.seed, device="cpu", **kwargs)
         self.flown, self.fitted = 0, False
         self._start_clock(time.perf_counter() - started)
         self.rows = [_row(len(self.observations), self._elapsed_before, episodes, flown_by_expert=True)]
@@ -486,13 +571,14 @@ class DaggerRun:
 
         self.normalisation = Normalisation.load(self.out / "model.vecnormalize.npz").wrap(self.venv)
         self.model = load_model(
-            self.out / "model.zip", "ppo", env=self.normalisation, hyperparams=self.hyperparams
+            self.out / "model.zip", self.algorithm, env=self.normalisation, hyperparams=self.hyperparams
         )
         with np.load(
             self.out / "data.npz"
         ) as data:  # it may hold a round that state.json does not record yet
             self.observations = data["observations"][: saved["samples"]]
             self.labels = data["labels"][: saved["samples"]]
+            self.lengths = _lengths_up_to(data, saved["samples"])
         self.flown, self.fitted = saved["rounds_flown"], saved["fitted"]
         self.rows = saved["rows"]
         self._start_clock(saved["wall_clock_s"])
@@ -520,14 +606,34 @@ class DaggerRun:
             )
         return episode
 
-    def learner(self, obs: np.ndarray) -> np.ndarray:
-        """The network's deterministic action for one raw observation."""
-        action, _ = self.model.predict(self.normalisation.normalize_obs(obs[None, :]), deterministic=True)
+    def learner(self, obs: np.ndarray, first: bool) -> np.ndarray:
+        """The network's deterministic action for one raw observation (``first``: an episode's first)."""
+        start = np.array([first])
+        normalised = self.normalisation.normalize_obs(obs[None, :])
+        action, self._memory = self.model.predict(normalised, self._memory, start, deterministic=True)
         return action[0]
 
     def fit(self, epochs: int, learning_rate: float | None = None, seed: int = 0) -> float:
         """Fit the network to every labelled state so far; return the last epoch's mean loss."""
         config = self.config
+        rate = config.learning_rate if learning_rate is None else learning_rate
+        if config.student == "lstm":
+            ends = np.cumsum(self.lengths)
+            episodes = [
+                (self.observations[end - n : end], self.labels[end - n : end])
+                for n, end in zip(self.lengths, ends)
+            ]
+            return fit_recurrent_actor(
+                self.model,
+                self.normalisation.normalize_obs,
+                episodes,
+                epochs=epochs,
+                batch_episodes=config.batch_episodes,
+                window=config.window,
+                learning_rate=rate,
+                perched_weight=config.perched_weight,
+                seed=self.args.seed + self.flown + seed,
+            )
         return fit_actor(
             self.model,
             self.normalisation.normalize_obs,
@@ -535,7 +641,7 @@ class DaggerRun:
             self.labels,
             epochs,
             config.batch_size,
-            config.learning_rate if learning_rate is None else learning_rate,
+            rate,
             seed=self.args.seed + self.flown + seed,
             weights=perched_weights(self.observations, config.perched_weight),
         )
@@ -543,12 +649,14 @@ class DaggerRun:
     def fly_round(self) -> None:
         """Refit, fly the round's episodes with the network, label their states and save."""
         config, known = self.config, len(self.observations)
-        loss = self.fit(config.first_epochs if self.flown == 0 else config.epochs)
-        share = config.expert_share if self.flown < config.mixed_rounds else 0.0
+        rate = config.learning_rate * config.lr_decay**self.flown
+        loss = self.fit(config.first_epochs if self.flown == 0 else config.epochs, rate)
+        share = config.expert_share_in(self.flown + 1)
         first = self.seeds + 1000 * (self.flown + 1)
         episodes = [self.episode(first + k, self.learner, share) for k in range(config.episodes_per_round)]
         self.observations = np.concatenate([self.observations] + [e["observations"] for e in episodes])
         self.labels = np.concatenate([self.labels] + [e["labels"] for e in episodes])
+        self.lengths += [len(e["labels"]) for e in episodes]
         self.flown += 1
         # The network that flew this round, kept to choose among afterwards (rounds swing).
         write_bytes_atomic(self.out / "rounds" / f"round_{self.flown}.zip", model_bytes(self.model))
@@ -571,7 +679,8 @@ class DaggerRun:
         done, step = 0, 0
         while done < config.final_epochs:
             epochs = min(config.halve_every, config.final_epochs - done)
-            loss = self.fit(epochs, config.learning_rate * 0.5**step, seed=10_000 + step)
+            rate = config.learning_rate * config.lr_decay ** max(self.flown - 1, 0)
+            loss = self.fit(epochs, rate * 0.5**step, seed=10_000 + step)
             done, step = done + epochs, step + 1
         print(
             f"final fit: loss {loss:.5f} on {len(self.observations):,} states ({self.elapsed():.0f} s)",
@@ -586,7 +695,12 @@ class DaggerRun:
         from perch_gym.train.progress import PROGRESS_COLUMNS
 
         buffer = io.BytesIO()
-        np.savez(buffer, observations=self.observations, labels=self.labels)
+        np.savez(
+            buffer,
+            observations=self.observations,
+            labels=self.labels,
+            episode_lengths=np.asarray(self.lengths, dtype=np.int64),
+        )
         write_bytes_atomic(self.out / "data.npz", buffer.getvalue())
         write_bytes_atomic(self.out / "model.zip", model_bytes(self.model))
         Normalisation.of(self.normalisation).save(self.out / "model.vecnormalize.npz")
@@ -617,7 +731,7 @@ class DaggerRun:
             "env_id": args.env,
             "env_kwargs": args.env_kwargs,
             "algorithm": "dagger",
-            "sb3_class": "ppo",
+            "sb3_class": self.algorithm,
             "method": _method(config, args.dataset),
             "imitation": asdict(config),
             "hyperparameters": self.hyperparams,
@@ -627,6 +741,18 @@ class DaggerRun:
             "steps_per_s": round(steps / max(wall, 1e-9), 1),
             "seed": args.seed,
         }
+
+
+def _lengths_up_to(data: Any, samples: int) -> list[int]:
+    """The lengths of the episodes whose states are the first ``samples`` of ``data.npz``.
+
+    Runs written before the file kept its episode lengths can go on as MLP runs only.
+    """
+    if "episode_lengths" not in data.files:
+        return [samples]  # one block: the MLP's fit does not read episodes
+    lengths = data["episode_lengths"].tolist()
+    ends = np.cumsum(lengths)
+    return lengths[: int(np.searchsorted(ends, samples, side="right"))]
 
 
 def _round_zero_normalisation(venv: Any, observations: np.ndarray, hyperparams: dict[str, Any]) -> Any:
@@ -654,15 +780,33 @@ def _method(config: ImitationConfig, dataset: str | None) -> str:
         ) + (f", plus {config.hold_margin:g} of thrust" if config.hold_margin else "")
         if config.hold_slide_gain:
             weighting += f", rising by {config.hold_slide_gain:g} per m/s while the pads slide"
-    fit = "the PPO policy's mean action fitted by least squares" + weighting
+    fit = (
+        "the RecurrentPPO policy's mean action (an LSTM before the MLP) fitted over whole episodes by "
+        f"truncated back-propagation through time in windows of {config.window} steps"
+        if config.student == "lstm"
+        else "the PPO policy's mean action fitted by least squares"
+    ) + weighting
     if config.rounds == 0:
         return f"Behaviour cloning of the scripted pipeline from {first}: {fit}"
     return (
         f"DAgger from the scripted pipeline: {first}, then "
         f"{config.rounds} rounds of {config.episodes_per_round} episodes flown by the policy "
-        f"(the first {config.mixed_rounds} mixed, {config.expert_share:.0%} of steps by the pipeline), "
+        f"({_mixing(config)}), "
         f"each state labelled with the pipeline's action; {fit}"
     )
+
+
+def _mixing(config: ImitationConfig) -> str:
+    """How the rounds' steps were shared between the pipeline and the policy, for the card."""
+    if config.mixed_rounds == 0 or config.expert_share == 0.0:
+        floor = config.share_floor
+        return f"{floor:.0%} of steps by the pipeline" if floor else "all by the policy"
+    first = f"the first {config.mixed_rounds} mixed, {config.expert_share:.0%} of steps by the pipeline"
+    if config.share_step:
+        first += f" in the first, {config.share_step:.0%} less each round after"
+    if config.share_floor:
+        first += f", never below {config.share_floor:.0%}"
+    return first
 
 
 def _row(steps: float, wall: float, episodes: list[dict[str, Any]], flown_by_expert: bool) -> list[float]:
@@ -677,10 +821,13 @@ def _row(steps: float, wall: float, episodes: list[dict[str, Any]], flown_by_exp
     ]
 
 
+_STUDENT_NAMES = {"ppo": "PPO", "recurrentppo": "RecurrentPPO (LSTM)"}
+
+
 def _card_markdown(card: dict[str, Any]) -> str:
     return (
         f"# {'DAgger' if card['imitation']['rounds'] else 'Behaviour cloning'} on {card['env_id']}: "
-        "an SB3 PPO network imitating the scripted pipeline\n\n"
+        f"an SB3 {_STUDENT_NAMES[card.get('sb3_class', 'ppo')]} network imitating the scripted pipeline\n\n"
         f"{card['method']}.\n\n"
         f"{card['timesteps']:,} env steps flown ({card['labelled_states']:,} labelled states) "
         f"in {card['wall_clock_s'] / 60:.1f} min, seed {card['seed']}.\n\n"
