@@ -85,13 +85,21 @@ def parse_policy_kwargs(text: str) -> dict[str, Any]:
     return parsed
 
 
-def perch_spaces() -> tuple[Any, Any]:
-    """The observation and action spaces of every perch_gym env (all ids and action types share them)."""
+def perch_spaces(history: int = 1) -> tuple[Any, Any]:
+    """The observation and action spaces of every perch_gym env (all ids and action types share them).
+
+    ``history`` > 1: the observation space of that many observations side by side, as
+    SB3's ``VecFrameStack`` makes it (what a policy trained with ``--history`` reads).
+    """
     import gymnasium as gym
 
     from perch_gym.envs.observation import OBS_LIMITS
 
     observation = gym.spaces.Box(-OBS_LIMITS, OBS_LIMITS, dtype=np.float32)
+    if history > 1:
+        from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
+
+        observation = StackedObservations(1, history, observation).stacked_observation_space
     return observation, gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
 
 

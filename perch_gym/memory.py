@@ -1,11 +1,13 @@
-"""A recurrent policy's memory, carried from step to step for one vehicle or many.
+"""A policy's memory, carried from step to step for one vehicle or many.
 
-Recurrent policies follow SB3's recurrent protocol (sb3-contrib's
+Policies with memory follow SB3's recurrent protocol (sb3-contrib's
 ``RecurrentPPO``): ``predict(obs, state, episode_start, deterministic)``
 returns ``(actions, state)``, the state a tuple of arrays with the vehicles on
-axis 1 (an LSTM's hidden and cell states, each ``(layers, vehicles,
-hidden)``), and where ``episode_start`` is true the policy forgets that
-vehicle's past before it acts. A feed-forward policy's state is None.
+axis 1, and where ``episode_start`` is true the policy forgets that vehicle's
+past before it acts. An LSTM's state is its hidden and cell states, each
+``(layers, vehicles, hidden)``; a policy that reads the last few observations
+(:class:`ObservationHistory`, a card's ``history``) keeps them as
+``(1, vehicles, steps * 32)``. A feed-forward policy's state is None.
 
 :class:`VehicleMemory` holds that state for a fixed set of vehicles, so that
 whoever flies a policy (the benchmark's batches, whose finished vehicles stop
@@ -20,42 +22,82 @@ from typing import Any
 import numpy as np
 
 
-def lstm_state_shape(policy: Any) -> tuple[int, ...] | None:
-    """``(layers, 1, hidden)`` of a recurrent policy's state, else None.
-
-    ``policy``: an SB3 model, perch_gym's loaded policy, or a wrapper of either
-    (anything whose ``model`` or ``policy`` attribute leads to one).
-    """
-    seen = 0
-    while policy is not None and seen < 8:  # wrappers of wrappers, never a cycle
-        shape = getattr(policy, "lstm_hidden_state_shape", None)
-        if shape is not None:
-            return tuple(shape)
+def _inner(policy: Any, name: str) -> Any:
+    """``name`` of ``policy`` or of what it wraps (its ``model`` or ``policy`` attribute), else None."""
+    for _ in range(8):  # wrappers of wrappers, never a cycle
+        if policy is None:
+            return None
+        found = getattr(policy, name, None)
+        if found is not None:
+            return found
         inner = getattr(policy, "model", None)
         policy = getattr(policy, "policy", None) if inner is None else inner
-        seen += 1
     return None
 
 
-def is_recurrent(policy: Any) -> bool:
-    """True if ``policy``'s ``predict`` takes and returns a state it needs (see the module docstring)."""
-    return lstm_state_shape(policy) is not None
+def lstm_state_shape(policy: Any) -> tuple[int, ...] | None:
+    """``(layers, 1, hidden)`` of an LSTM policy's state (an SB3 model or a wrapper of one), else None."""
+    shape = _inner(policy, "lstm_hidden_state_shape")
+    return None if shape is None else tuple(shape)
 
 
-def initial_state(policy: Any, num_vehicles: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """A recurrent policy's fresh state for ``num_vehicles`` vehicles (zeros), None for a feed-forward one."""
-    shape = lstm_state_shape(policy)
+def lstm_zeros(model: Any, num_vehicles: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """An LSTM model's fresh state for ``num_vehicles`` vehicles (zeros), None for another model."""
+    shape = lstm_state_shape(model)
     if shape is None:
         return None
     zeros = np.zeros((shape[0], num_vehicles, shape[2]), dtype=np.float32)
     return zeros, zeros.copy()
 
 
+def initial_state(policy: Any, num_vehicles: int) -> tuple[np.ndarray, ...] | None:
+    """A policy's fresh state for ``num_vehicles`` vehicles; None for a policy without memory.
+
+    A loaded policy says (its ``initial_state``); a bare SB3 model has one if it is an LSTM's.
+    """
+    own = _inner(policy, "initial_state")
+    return own(num_vehicles) if callable(own) else lstm_zeros(policy, num_vehicles)
+
+
+def is_recurrent(policy: Any) -> bool:
+    """True if ``policy``'s ``predict`` takes and returns a state it needs (see the module docstring)."""
+    return initial_state(policy, 1) is not None
+
+
+class ObservationHistory:
+    """The last ``steps`` observations side by side, as SB3's ``VecFrameStack`` stacks them.
+
+    Oldest first, the newest in the last ``obs_size`` entries; at an episode's
+    start the earlier slots are zeros. A policy trained on a ``VecFrameStack``
+    of ``steps`` flies the raw env through :meth:`stack`, its state the stack.
+    """
+
+    def __init__(self, steps: int, obs_size: int) -> None:
+        if not (isinstance(steps, int) and 2 <= steps <= 1000):
+            raise ValueError(f"history must be an integer in [2, 1000] observations, got {steps!r}")
+        self.steps, self.obs_size = steps, obs_size
+
+    def initial_state(self, num_vehicles: int) -> tuple[np.ndarray]:
+        """Zeros for every slot of every vehicle: ``(1, vehicles, steps * obs_size)``."""
+        return (np.zeros((1, num_vehicles, self.steps * self.obs_size), dtype=np.float32),)
+
+    def stack(self, observation: np.ndarray, state: Any, episode_start: Any) -> tuple[np.ndarray, tuple]:
+        """The stacked input for ``observation`` (one or a batch) and the state that holds it."""
+        obs = np.asarray(observation, dtype=np.float32)
+        rows = obs.reshape(-1, self.obs_size)
+        previous = self.initial_state(len(rows))[0][0] if state is None else np.asarray(state[0][0])
+        stacked = np.roll(previous, -self.obs_size, axis=1)
+        if episode_start is not None:
+            stacked[np.asarray(episode_start, dtype=bool).reshape(-1)] = 0.0
+        stacked[:, -self.obs_size :] = rows
+        return (stacked if obs.ndim == 2 else stacked[0]), (stacked[None],)
+
+
 class VehicleMemory:
     """``policy``'s state for each of ``num_vehicles`` vehicles, behind the usual ``predict``.
 
     Args:
-        policy: a recurrent policy (SB3's recurrent ``predict``).
+        policy: a policy with memory (SB3's recurrent ``predict``: an LSTM, or a history).
         num_vehicles: how many vehicles it flies; ``predict``'s ``vehicles`` index them.
 
     """
@@ -65,7 +107,7 @@ class VehicleMemory:
             raise ValueError(f"num_vehicles must be an integer >= 1, got {num_vehicles!r}")
         state = initial_state(policy, num_vehicles)
         if state is None:
-            raise ValueError(f"VehicleMemory needs a recurrent policy, got {type(policy).__name__}")
+            raise ValueError(f"VehicleMemory needs a policy with memory, got {type(policy).__name__}")
         self.policy, self.num_vehicles, self.state = policy, num_vehicles, state
 
     def predict(
@@ -104,4 +146,11 @@ class VehicleMemory:
         return (actions if obs.ndim == 2 else actions[0]), None
 
 
-__all__ = ["VehicleMemory", "initial_state", "is_recurrent", "lstm_state_shape"]
+__all__ = [
+    "ObservationHistory",
+    "VehicleMemory",
+    "initial_state",
+    "is_recurrent",
+    "lstm_state_shape",
+    "lstm_zeros",
+]

@@ -40,14 +40,31 @@ class LoadedPolicy:
     Make the env it was trained on with :meth:`make_env`: a policy flown on
     another action type than its card's does not perch.
 
+    A policy trained on the last few observations (its card's ``history``,
+    ``perch-gym train --history``) keeps them itself (:class:`perch_gym.memory.ObservationHistory`):
+    it reads the env's own observation and returns the stack as its state, as
+    a recurrent policy returns its LSTM's.
+
     """
 
     def __init__(self, model: Any, normalisation: Normalisation | None, card: dict[str, Any] | None) -> None:
+        from perch_gym.memory import ObservationHistory
+
         self.model, self.card = model, card
         self.normalisation = normalisation if normalisation is not None and normalisation.norm_obs else None
         self.obs_mean = self.obs_var = None
         if self.normalisation is not None:
             self.obs_mean, self.obs_var = self.normalisation.obs_mean, self.normalisation.obs_var
+        steps = history_of(card)
+        self.history = ObservationHistory(steps, perch_spaces()[0].shape[0]) if steps > 1 else None
+
+    def initial_state(self, num_vehicles: int) -> tuple[np.ndarray, ...] | None:
+        """The state of ``num_vehicles`` vehicles at their episodes' start; None without memory."""
+        from perch_gym.memory import lstm_zeros
+
+        if self.history is not None:
+            return self.history.initial_state(num_vehicles)
+        return lstm_zeros(self.model, num_vehicles)
 
     @property
     def env_id(self) -> str | None:
@@ -103,7 +120,11 @@ class LoadedPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """SB3's ``predict`` on raw env observations (one or a batch)."""
+        """SB3's ``predict`` on raw env observations (one or a batch); ``state`` is its memory, if any."""
+        if self.history is not None:
+            stacked, state = self.history.stack(observation, state, episode_start)
+            actions, _ = self.model.predict(self.normalise(stacked), None, episode_start, deterministic)
+            return actions, state
         return self.model.predict(
             self.normalise(np.asarray(observation)), state, episode_start, deterministic
         )
@@ -122,7 +143,11 @@ def policy_files(name_or_path: str | Path) -> Path:
 
 
 def load_policy(
-    name_or_path: str | Path, device: str = "cpu", algorithm: str | None = None, allow_pickle: bool = False
+    name_or_path: str | Path,
+    device: str = "cpu",
+    algorithm: str | None = None,
+    allow_pickle: bool = False,
+    history: int | None = None,
 ) -> LoadedPolicy:
     """Load a shipped policy by name, or an SB3 zip by path, with its normalisation and card.
 
@@ -135,6 +160,8 @@ def load_policy(
         name_or_path: a shipped policy's name or the path of an SB3 zip.
         device: torch device.
         algorithm: the algorithm the caller expects, if any.
+        history: observations the model reads side by side, where no card beside it says
+            (a run's model before its card is written); default: the card's, else 1.
         allow_pickle: also unpickle: the zip's pickled entries (SB3's own loading) and a
             ``<stem>.vecnormalize.pkl`` where no ``.npz`` lies beside the zip. Loading a
             pickle runs code from it: only for files you made.
@@ -149,12 +176,30 @@ def load_policy(
     card = _read_card(card_path) if card_path.is_file() else None
     expected = algorithm or _algorithm_in_card(card, card_path)
     hyperparams = (card or {}).get("hyperparameters") or {}
-    model = load_model(path, device=device, hyperparams=hyperparams, allow_pickle=allow_pickle)
+    if history is not None:
+        card = {**(card or {}), "history": history}
+    history = history_of(card, card_path)
+    model = load_model(
+        path, device=device, hyperparams=hyperparams, allow_pickle=allow_pickle, history=history
+    )
     found = algorithm_in_zip(path)
     if expected is not None and expected != found:
         source = f"its card {card_path}" if algorithm is None else "the caller"
         raise ValueError(f"{path} holds a {found.upper()} model, but {source} says {expected.upper()}")
-    return LoadedPolicy(model, normalisation_of(path, allow_pickle), card)
+    return LoadedPolicy(model, normalisation_of(path, allow_pickle, history), card)
+
+
+def history_of(card: dict[str, Any] | None, path: Path | None = None) -> int:
+    """How many observations the policy of ``card`` reads side by side (1: the current one only).
+
+    Raises:
+        ValueError: naming the card, if ``history`` is not an integer in [1, 1000].
+
+    """
+    steps = (card or {}).get("history", 1)
+    if not (isinstance(steps, int) and not isinstance(steps, bool) and 1 <= steps <= 1000):
+        raise ValueError(f"{path or 'the card'}: its history must be an integer in [1, 1000], got {steps!r}")
+    return steps
 
 
 def _read_card(path: Path) -> dict[str, Any]:
@@ -189,10 +234,13 @@ def _check_card_env(path: Path, card: dict[str, Any]) -> None:
         raise ValueError(f"{path}: its action_type must be one of {ACTION_TYPES}, got {action_type!r}")
 
 
-def normalisation_of(path: Path, allow_pickle: bool = False) -> Normalisation | None:
-    """The statistics beside the zip: the ``.npz``; SB3's ``.pkl`` only if allowed; None if neither."""
+def normalisation_of(path: Path, allow_pickle: bool = False, history: int = 1) -> Normalisation | None:
+    """The statistics beside the zip: the ``.npz``; SB3's ``.pkl`` only if allowed; None if neither.
+
+    Their size is perch_gym's observation's, times ``history`` for a policy that reads that many.
+    """
     npz, pkl = stats_path(path), legacy_path(path)
-    size = perch_spaces()[0].shape[0]  # every perch_gym policy sees the same observation
+    size = perch_spaces(history)[0].shape[0]
     if npz.is_file():
         return Normalisation.load(npz).check_size(npz, size)
     if pkl.is_file():

@@ -193,7 +193,11 @@ def _schedule_value(path: Path | str, key: str, saved: dict[str, Any], hyperpara
 
 
 def safe_objects(
-    path: Path | str, algo: str, data: dict[str, Any], hyperparams: dict[str, Any] | None = None
+    path: Path | str,
+    algo: str,
+    data: dict[str, Any],
+    hyperparams: dict[str, Any] | None = None,
+    history: int = 1,
 ) -> dict[str, Any]:
     """A replacement for every pickled entry of ``data``, so that SB3's ``load`` unpickles none.
 
@@ -204,7 +208,7 @@ def safe_objects(
     from stable_baselines3.common.utils import FloatSchedule
 
     hyperparams = hyperparams or {}
-    observation_space, action_space = perch_spaces()
+    observation_space, action_space = perch_spaces(history)
     objects: dict[str, Any] = {}
     for key, saved in data.items():
         if not (isinstance(saved, dict) and SERIALIZED in saved):
@@ -269,6 +273,7 @@ def load_model(
     device: str = "cpu",
     hyperparams: dict[str, Any] | None = None,
     allow_pickle: bool = False,
+    history: int = 1,
 ) -> Any:
     """The SB3 model in ``path``, its class read from the zip, nothing in it unpickled.
 
@@ -280,6 +285,7 @@ def load_model(
         hyperparams: the run's hyperparameters (rl-zoo3 format): the schedules' constants,
             ``train_freq`` and action noise that the zip keeps as pickles.
         allow_pickle: let SB3 unpickle the zip's entries (only for files the user made).
+        history: observations the model reads side by side (its card's ``history``).
 
     Raises:
         ValueError: naming the file: not an SB3 zip, none of :data:`ALGORITHMS`, another algorithm than
@@ -292,7 +298,7 @@ def load_model(
         raise ValueError(f"{path} holds a {algo.upper()} model, not {algorithm.upper()}")
     if is_sbx_zip(data):
         return load_sbx_model(path, algo, env=env, hyperparams=hyperparams)
-    objects = None if allow_pickle else safe_objects(path, algo, data, hyperparams)
+    objects = None if allow_pickle else safe_objects(path, algo, data, hyperparams, history)
     try:
         return algorithm_class(algo).load(path, env=env, device=device, custom_objects=objects)
     except Exception as error:  # SB3 and torch raise many kinds for a file they cannot use

@@ -191,7 +191,9 @@ def test_an_lstm_student_resumes_with_its_episodes_and_saves_a_recurrent_policy(
     card = imitate(small_run(tmp_path, "--student", "lstm", "--rounds", "1", "--first-epochs", "2"))
     out = tmp_path / "run"
     assert card["sb3_class"] == "recurrentppo" and "truncated back-propagation" in card["method"]
-    imitate(build_parser().parse_args(["--out", str(out), "--resume", "--rounds", "2", "--final-episodes", "1"]))
+    imitate(
+        build_parser().parse_args(["--out", str(out), "--resume", "--rounds", "2", "--final-episodes", "1"])
+    )
     state = json.loads((out / "state.json").read_text())
     data = np.load(out / "data.npz")
     # Round 0's 2 episodes and one per round: each episode's length kept, summing to the states.

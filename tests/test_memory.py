@@ -95,7 +95,7 @@ def test_vehicle_memory_keeps_each_vehicles_state_when_only_some_fly(recurrent_z
             np.testing.assert_array_equal(actions[row], single, err_msg=f"step {step} vehicle {vehicle}")
     with pytest.raises(ValueError, match="vehicles must give one index in \\[0, 2\\]"):
         together.predict(obs[0, :2], None, None, True, vehicles=np.array([0, 3]))
-    with pytest.raises(ValueError, match="needs a recurrent policy"):
+    with pytest.raises(ValueError, match="needs a policy with memory"):
         VehicleMemory(load_policy("ppo_PerchCeiling-v0"))
     assert initial_state(load_policy("ppo_PerchCeiling-v0"), 4) is None
 
@@ -135,3 +135,64 @@ def test_evaluate_carries_the_state_and_clears_it_at_each_episode_start(recurren
     assert not any(missing for missing, _ in calls[1:])  # then always the carried state
     restarts = sum(int(starts.sum()) for _, starts in calls[1:])
     assert restarts >= 2  # every vehicle's second episode started afresh
+
+
+def test_observation_history_stacks_as_sb3s_frame_stack_across_autoresets():
+    """What a --history policy stacks for itself is what VecFrameStack fed it in training."""
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from perch_gym.memory import ObservationHistory
+    from perch_gym.sb3 import make_perch_vec_env
+
+    venv = make_perch_vec_env(CEILING, n_envs=3, seed=4, max_episode_seconds=0.2)
+    stacked_venv = VecFrameStack(make_perch_vec_env(CEILING, n_envs=3, seed=4, max_episode_seconds=0.2), 3)
+    history = ObservationHistory(3, 32)
+    obs, expected = venv.reset(), stacked_venv.reset()
+    stacked, state = history.stack(obs, None, np.ones(3, bool))
+    np.testing.assert_array_equal(stacked, expected)
+    rng = np.random.default_rng(0)
+    for step in range(45):  # 20-step episodes: two autoresets each
+        actions = (HOVER_ACTION + rng.normal(0.0, 0.2, (3, 4))).astype(np.float32)
+        obs, _, dones, _ = venv.step(actions)
+        expected, *_ = stacked_venv.step(actions)
+        stacked, state = history.stack(obs, state, dones)
+        np.testing.assert_array_equal(stacked, expected, err_msg=f"step {step}")
+    assert state[0].shape == (1, 3, 96)
+    with pytest.raises(ValueError, match="history must be an integer in \\[2, 1000\\]"):
+        ObservationHistory(1, 32)
+
+
+@pytest.fixture(scope="module")
+def history_run(tmp_path_factory):
+    """A small PPO run on 3 observations side by side: its card and folder."""
+    from tests.test_train import run_args
+
+    from perch_gym.train.cli import train
+
+    tmp = tmp_path_factory.mktemp("history")
+    return train(run_args(tmp, "ppo", "--history", "3")), tmp / "ppo"
+
+
+def test_a_history_policy_reads_the_raw_env_and_flies_a_batch_as_its_episodes(history_run):
+    card, out = history_run
+    assert card["history"] == 3 and json.loads((out / "model.json").read_text())["history"] == 3
+    policy = load_policy(out / "model.zip")
+    assert is_recurrent(policy) and policy.normalisation.obs_mean.shape == (96,)
+    obs = np.random.default_rng(1).uniform(-1.0, 1.0, (2, 32)).astype(np.float32)
+    action, state = policy.predict(obs, None, np.ones(2, bool))
+    assert action.shape == (2, 4) and state[0].shape == (1, 2, 96)
+    again, _ = policy.predict(obs, state, np.zeros(2, bool))
+    assert np.abs(again - action).max() > 0.0  # the older observations count
+    source = str(out / "model.zip")
+    fly_both(cell("history", source, "attitude", 0.0, "nominal", 3, episode_seconds=0.5))
+
+
+def test_history_is_refused_where_the_model_cannot_stack(tmp_path):
+    from perch_gym.train.cli import build_parser, train
+    from perch_gym.validation import UsageError
+
+    for algo, value, match in (("ppo", "0", "--history must be"), ("recurrentppo", "2", "--history works with")):
+        args = build_parser().parse_args(["--algo", algo, "--history", value, "--out", str(tmp_path / algo)])
+        with pytest.raises(UsageError, match=match):
+            train(args)
+    assert not any(tmp_path.iterdir())  # refused before anything was written

@@ -53,6 +53,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--final-episodes", type=int, default=50, help="episodes of the card's evaluation")
     parser.add_argument(
+        "--history",
+        type=int,
+        default=1,
+        help="observations the policy reads side by side, the newest last (SB3's VecFrameStack; "
+        "1: the current one); recorded on the card, and the loaded policy keeps them itself",
+    )
+    parser.add_argument(
         "--threads",
         default=None,
         help="threads for the learner (torch, JAX) and the compiled step: N for both, or LEARNER,STEP "

@@ -116,6 +116,7 @@ class CurriculumCallback(BaseCallback):
         env_id: str | None = None,
         env_kwargs: dict[str, Any] | None = None,
         eval_seed: int = 0,
+        history: int = 1,
     ) -> None:
         super().__init__()
         self.curriculum = curriculum
@@ -128,6 +129,7 @@ class CurriculumCallback(BaseCallback):
             raise ValueError("a curriculum with promote_on: evaluation needs the env_id it evaluates on")
         self._env_id, self._env_kwargs = env_id, dict(env_kwargs or {})
         self._eval_seed = int(eval_seed)
+        self._history = int(history)  # a policy that reads the last few observations (--history)
         self._last_evaluated = -1
         self.rows: list[list[Any]] = [list(row) for row in rows or []]  # a resumed run's rows
 
@@ -186,16 +188,22 @@ class CurriculumCallback(BaseCallback):
         if self._last_evaluated >= 0 and since < self.curriculum.eval_every:
             return None
         self._last_evaluated = self.num_timesteps
+        from perch_gym.envs.observation import OBS_SIZE
+        from perch_gym.memory import ObservationHistory
         from perch_gym.train.evaluate import evaluate
 
         env = self.training_env
         normalise = env.normalize_obs if hasattr(env, "normalize_obs") else (lambda obs: obs)
         model = self.model
+        stacker = ObservationHistory(self._history, OBS_SIZE) if self._history > 1 else None
 
         class _Policy:  # SB3's predict on raw observations, through the training statistics
             @staticmethod
             def predict(obs, state=None, episode_start=None, deterministic=True):
-                return model.predict(normalise(obs), state, episode_start, deterministic)
+                if stacker is None:
+                    return model.predict(normalise(obs), state, episode_start, deterministic)
+                stacked, state = stacker.stack(obs, state, episode_start)
+                return model.predict(normalise(stacked), None, episode_start, deterministic)[0], state
 
         kwargs = {**self._env_kwargs, **self._stage_start()}
         result = evaluate(_Policy, self._env_id, self.curriculum.eval_episodes, self._eval_seed, **kwargs)

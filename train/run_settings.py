@@ -44,7 +44,10 @@ RUN_KEYS = (
     "eval_every",
     "eval_episodes",
     "final_episodes",
+    "history",
 )
+# Learners whose models load with a stacked observation (--history > 1).
+HISTORY_ALGORITHMS = ("ppo", "sac", "td3", "tqc")
 
 
 def default_env_kwargs(env_id: str) -> dict[str, Any]:
@@ -70,6 +73,12 @@ def check_arguments(args: argparse.Namespace) -> None:
         check_option(f"--{name.replace('_', '-')}", getattr(args, name), 1, 1e12, integer=True)
     check_option("--critic-warmup", args.critic_warmup, 0, 1e12, integer=True)
     check_option("--demo-perched-weight", args.demo_perched_weight, 1e-3, 1.0)
+    check_option("--history", args.history, 1, 1000, integer=True)
+    if args.history > 1 and args.algo not in HISTORY_ALGORITHMS:
+        raise UsageError(
+            f"--history works with --algo {', '.join(HISTORY_ALGORITHMS)} (a recurrent or SBX model "
+            f"keeps no stacked observations), got --algo {args.algo}"
+        )
     if not args.resume:
         check_env_id(args.env)
         parse_env_kwargs(args.env_kwargs)

@@ -180,7 +180,17 @@ def _make_envs(args: argparse.Namespace) -> tuple[Any, Any]:
             args.env, min(args.n_envs, 8), args.seed + 10_000, num_threads=step_threads, **args.env_kwargs
         )
     )
+    history = history_steps(args)
+    if history > 1:  # the last observations side by side, normalised together (VecNormalize wraps this)
+        from stable_baselines3.common.vec_env import VecFrameStack
+
+        venv, eval_venv = VecFrameStack(venv, history), VecFrameStack(eval_venv, history)
     return venv, eval_venv
+
+
+def history_steps(args: argparse.Namespace) -> int:
+    """``--history`` (a run saved before the option had none: 1)."""
+    return int(getattr(args, "history", None) or 1)
 
 
 def _normalised_envs(args, hyperparams, venv, eval_venv, checkpoint, init):
@@ -194,7 +204,7 @@ def _normalised_envs(args, hyperparams, venv, eval_venv, checkpoint, init):
     if checkpoint is not None:
         venv = Normalisation.load(checkpoint / "model.vecnormalize.npz").wrap(venv)
     else:
-        warm = _init_normalisation(init, venv, args.allow_pickle) if init else None
+        warm = _init_normalisation(init, venv, args.allow_pickle, history_steps(args)) if init else None
         if warm is None:
             warm = VecNormalize(venv, gamma=float(hyperparams.get("gamma", 0.99)))
         venv = warm
@@ -203,11 +213,11 @@ def _normalised_envs(args, hyperparams, venv, eval_venv, checkpoint, init):
     return venv, VecNormalize(eval_venv, training=False, norm_reward=False)
 
 
-def _init_normalisation(init: dict[str, Any], venv: Any, allow_pickle: bool) -> Any:
+def _init_normalisation(init: dict[str, Any], venv: Any, allow_pickle: bool, history: int = 1) -> Any:
     """The training env normalised with a warm start's statistics (constant features made adaptable)."""
     from perch_gym.policies import normalisation_of
 
-    stats = normalisation_of(init["zip"], allow_pickle)
+    stats = normalisation_of(init["zip"], allow_pickle, history)
     if stats is None:
         return None
     venv = stats.wrap(venv)
@@ -286,7 +296,7 @@ class TrainingCallbacks:
                 curriculum, out / "curriculum.csv", self.clock.elapsed,
                 stage=int(state.get("curriculum_stage", 0)), rows=state.get("curriculum_rows"),
                 env_id=args.env, env_kwargs=args.env_kwargs,
-                eval_seed=CURRICULUM_EVAL_SEED + 100_000 * args.seed,
+                eval_seed=CURRICULUM_EVAL_SEED + 100_000 * args.seed, history=history_steps(args),
             )  # fmt: skip
         self.evaluation = StepEvalCallback(
             eval_venv,
@@ -378,6 +388,7 @@ def _finish(args, hyperparams, model, wall, curriculum, staging, init, demonstra
         "steps_per_s": round(model.num_timesteps / max(wall, 1e-9), 1),
         "seed": args.seed,
         "threads": args.thread_counts.card(),
+        "history": history_steps(args),
         "curriculum": _curriculum_card(args, curriculum, staging),
         "init_from": init["card"] if init else None,
         "demonstrations": _demonstrations_card(args, demonstration_loss),
