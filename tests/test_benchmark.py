@@ -447,3 +447,18 @@ def test_resume_flies_again_a_cache_entry_that_does_not_validate(tmp_path):
         assert without_timings(resumed.results["records"]) == without_timings(first.results["records"])
     files[1].write_text(json.dumps([1, 2]))  # JSON, but not an episode
     assert run_benchmark(replace(config, resume=True), progress=False).computed == 1
+
+
+def test_each_policy_is_filmed_where_it_was_made_to_perch(tmp_path):
+    """A specialist at its card's incline (elsewhere it crashes); the pipeline and a generalist at every one."""
+    config = BenchmarkConfig(inclines=(0.0, 90.0, 180.0), episodes=1, wind=False, out=str(tmp_path))
+    names = ("scripted", "ppo_PerchCeiling-v0", "dagger_PerchGround-v0", "ppo_Perch-v0")
+    entries = benchmark.resolve_policies(names)
+    videos = [t for t in benchmark.build_tasks(config, entries) if t.kind == "video"]
+    filmed = {(t.policy, t.incline_deg) for t in videos}
+    assert filmed == {
+        ("ppo_PerchCeiling-v0", 0.0), ("dagger_PerchGround-v0", 180.0),
+        *(("ppo_Perch-v0", a) for a in (0.0, 90.0, 180.0)), *(("scripted", a) for a in (0.0, 90.0, 180.0)),
+    }  # fmt: skip
+    assert len({t.video_path for t in videos}) == len(videos)  # one file each
+    assert any(t.video_path.endswith("ppo_PerchCeiling-v0_0deg.mp4") for t in videos)

@@ -185,3 +185,11 @@ def test_python_block_runs(page: Path, line: int, code: str, tmp_path: Path, mon
     # Padding keeps the block's line numbers in a traceback those of the page.
     compiled = compile("\n" * line + code, f"{rel(page)}", "exec")
     exec(compiled, {"__name__": "__docs_block__"})
+
+
+def test_the_cards_page_includes_every_shipped_card() -> None:
+    """Each ``train/policies/<name>.md`` is included, once, by docs/training/cards.md."""
+    page = (ROOT / "docs" / "training" / "cards.md").read_text(encoding="utf-8")
+    included = re.findall(r'^--8<-- "train/policies/([^"]+)\.md"$', page, flags=re.MULTILINE)
+    shipped = sorted(p.stem for p in (ROOT / "train" / "policies").glob("*.md"))
+    assert shipped and sorted(included) == shipped

@@ -84,12 +84,13 @@ RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episode
 RESUMED_IF_SAVED = (
     "perched_weight", "dataset", "hold_labels", "hold_margin", "hold_slide_gain", "student", "window",
     "mixed_rounds", "expert_share", "share_step", "share_floor", "first_epochs", "epochs", "lr_decay",
+    "batch_episodes",
 )  # fmt: skip
 # The schedule's fields that have a command-line option of the same name.
 SCHEDULE_OPTIONS = (
     "rounds", "expert_episodes", "episodes_per_round", "mixed_rounds", "expert_share", "share_step",
     "share_floor", "first_epochs", "epochs", "lr_decay", "perched_weight", "hold_labels", "hold_margin",
-    "hold_slide_gain", "student", "window", "max_minutes",
+    "hold_slide_gain", "student", "window", "batch_episodes", "max_minutes",
 )  # fmt: skip
 
 
@@ -350,6 +351,7 @@ _SCHEDULE_HELP = (
     ("epochs", int, "passes over the data in each later round's fit"),
     ("lr_decay", float, "round r's fit has the learning rate times lr_decay^(r-1), in [0.01, 1]"),
     ("max_minutes", float, "no new round starts after this much wall clock (then the final fit)"),
+    ("batch_episodes", int, "with --student lstm: whole episodes per batch of the fit"),
 )
 
 

@@ -44,7 +44,6 @@ DEFAULT_INCLINES = (0.0, 45.0, 90.0, 135.0, 180.0)
 DEFAULT_EPISODES = 20
 QUICK_EPISODES = 3
 QUICK_GUST_SECONDS = 10.0  # a shorter window than the paper's 25 s keeps --quick under 3 minutes
-VIDEO_INCLINE_DEG = 90.0
 EXIT_POLICY_ERROR = 2
 
 
@@ -189,7 +188,10 @@ def episode_seed(seed: int, policy: str, incline_deg: float, condition: str, ind
 
 
 def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[EpisodeTask]:
-    """Every episode of the run: nominal and gust per policy, hovering references, one video per policy."""
+    """Every episode of the run: nominal and gust per policy, hovering references, the videos.
+
+    The videos are at :func:`video_inclines`.
+    """
     runnable = [p for p in policies if not (p.error or p.unavailable)]
     common = {"randomize": config.randomize, "episode_seconds": config.episode_seconds}
     common["gust_seconds"] = config.gust_seconds
@@ -213,13 +215,20 @@ def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[Ep
                 tasks.append(replace(task, keep_path=index == 0, **common))
     if config.video:
         for policy in runnable:
-            seed = episode_seed(config.seed, policy.name, VIDEO_INCLINE_DEG, "nominal", 0)
-            video = str(Path(config.out) / "videos" / f"{_slug(policy.name)}_90deg.mp4")
-            task = EpisodeTask(
-                policy.name, policy.source, policy.action_type, VIDEO_INCLINE_DEG, "video", 0, seed
-            )
-            tasks.append(replace(task, video_path=video, **common))
+            for incline in video_inclines(policy, config.inclines):
+                seed = episode_seed(config.seed, policy.name, incline, "nominal", 0)
+                video = str(Path(config.out) / "videos" / f"{_slug(policy.name)}_{incline:g}deg.mp4")
+                task = EpisodeTask(policy.name, policy.source, policy.action_type, incline, "video", 0, seed)
+                tasks.append(replace(task, video_path=video, **common))
     return tasks
+
+
+def video_inclines(policy: PolicyEntry, inclines: tuple[float, ...]) -> tuple[float, ...]:
+    """The inclines a policy is filmed at: its card's, else every incline of the run.
+
+    A specialist crashes away from its own incline; the pipeline and a generalist are made for all.
+    """
+    return inclines if policy.trained_at_deg is None else (policy.trained_at_deg,)
 
 
 def _slug(name: str) -> str:
@@ -389,7 +398,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
     parser.add_argument("--resume", action="store_true", help="reuse the episodes cached under --out")
     parser.add_argument(
-        "--no-video", dest="video", action="store_false", help="skip the MP4 per policy at 90 deg"
+        "--no-video",
+        dest="video",
+        action="store_false",
+        help="skip the MP4s: each policy at the incline it was trained at; the pipeline and a "
+        "generalist at every incline"
     )
     parser.add_argument(
         "--profile",
