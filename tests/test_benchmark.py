@@ -450,7 +450,7 @@ def test_resume_flies_again_a_cache_entry_that_does_not_validate(tmp_path):
 
 
 def test_each_policy_is_filmed_where_it_was_made_to_perch(tmp_path):
-    """A specialist at its card's incline (elsewhere it crashes); the pipeline and a generalist at every one."""
+    """A specialist at its card's incline (elsewhere it crashes); the pipeline, a generalist at every one."""
     config = BenchmarkConfig(inclines=(0.0, 90.0, 180.0), episodes=1, wind=False, out=str(tmp_path))
     names = ("scripted", "ppo_PerchCeiling-v0", "dagger_PerchGround-v0", "ppo_Perch-v0")
     entries = benchmark.resolve_policies(names)
@@ -462,3 +462,74 @@ def test_each_policy_is_filmed_where_it_was_made_to_perch(tmp_path):
     }  # fmt: skip
     assert len({t.video_path for t in videos}) == len(videos)  # one file each
     assert any(t.video_path.endswith("ppo_PerchCeiling-v0_0deg.mp4") for t in videos)
+
+
+# ------------------------------------------------------------------ the mission
+def test_a_mission_is_flown_when_the_perch_is_held_to_the_end_and_never_lost():
+    # The hand trace: perched at row 4 (2.0 s), off at row 5, perched from row 6 (3.0 s) to the end.
+    # With a 1 s hold, the bounce at row 5 comes before any held perch: flown, 550 J (50 J a row).
+    flown = metrics.mission_metrics(hand_trace(), perch_tilt_deg=10.0, hold_s=1.0)
+    assert flown["success"] and flown["mission_energy_j"] == pytest.approx(550.0)
+    assert flown["failed_energy_j"] is None
+    assert metrics.held_perch_index(np.arange(12) * 0.5, np.array(PERCHED, bool), 1.0) == 8
+    # Held for 0.5 s at rows 6..7, then lost at row 8 and back: the env says perched at the end,
+    # the mission fails (its energy apart).
+    trace = hand_trace()
+    trace.perched[8] = False
+    lost = metrics.mission_metrics(trace, perch_tilt_deg=10.0, hold_s=0.5)
+    assert not lost["success"] and lost["mission_energy_j"] is None
+    assert lost["failed_energy_j"] == pytest.approx(550.0)
+    never = metrics.mission_metrics(hand_trace(rows=3), perch_tilt_deg=10.0, hold_s=1.0)
+    assert not never["success"] and never["failed_energy_j"] == pytest.approx(100.0)
+
+
+def _mission_episodes(policy: str, energies: list[float | None], incline: float = 0.0) -> list[dict]:
+    return [
+        {
+            "task": {"policy": policy, "incline_deg": incline, "kind": "mission", "index": k, "seed": k},
+            "result": {"success": e is not None, "crashed": False, "mission_energy_j": e,
+                       **{m: None for m in aggregate.MISSION_METRICS if m != "mission_energy_j"}},
+        }
+        for k, e in enumerate(energies)
+    ]  # fmt: skip
+
+
+def test_mission_aggregates_weigh_a_failure_below_any_flown_mission_then_energy():
+    episodes = _mission_episodes("scripted", [100.0, 110.0, 120.0, None])
+    episodes += _mission_episodes("frugal", [60.0, 70.0, None, None])  # cheaper, but fails twice
+    records = [
+        aggregate.cell_record(p, 0.0, "mission", [e for e in episodes if e["task"]["policy"] == p])
+        for p in ("scripted", "frugal")
+    ]
+    assert records[0]["success_rate"] == 0.75 and records[0]["metrics"]["mission_energy_j"]["mean"] == 110.0
+    assert records[0]["metrics"]["failed_energy_j"]["n"] == 0  # a failed mission's energy: None here
+    low, high = records[0]["metrics"]["mission_energy_j"]["ci95"]
+    assert 100.0 <= low <= 110.0 <= high <= 120.0
+    result = aggregate.mission_aggregates(episodes, records, ["scripted", "frugal"], [0.0], seed=0)
+    frugal = result["policies"]["frugal"]
+    assert frugal["success"] == 0.5 and frugal["energy_ratio"]["0"] == pytest.approx(65.0 / 110.0)
+    # P(frugal's mission better than scripted's) over the 4 x 4 pairs: its two flown ones beat
+    # all four (8), its two failures lose to the three flown and tie the failure (2 x 0.5): 9/16.
+    assert frugal["improvement_over_reference"] == pytest.approx(9 / 16)
+    assert frugal["improvement_ci95"][0] <= 9 / 16 <= frugal["improvement_ci95"][1]
+    assert "improvement_over_reference" not in result["policies"]["scripted"]
+
+
+def test_a_mission_run_batches_its_episodes_and_writes_its_table(tmp_path):
+    import jsonschema
+
+    config = small_config(tmp_path / "out", mission=True, mission_seconds=1.0, wind=False, inclines=(0.0,))
+    outcome = run_benchmark(config, progress=False)
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    jsonschema.validate(results, json.loads(SCHEMA_PATH.read_text()))
+    missions = [r for r in results["records"] if r["condition"] == "mission"]
+    assert {r["policy"] for r in missions} == {"HoldStart", PPO} and all(r["episodes"] == 2 for r in missions)
+    assert all(r["success_rate"] == 0.0 for r in missions)  # 1 s: too short to perch and hold
+    assert all(r["metrics"]["failed_energy_j"]["n"] == 2 for r in missions)
+    assert "## Mission (1 s: perch and stay perched)" in (tmp_path / "out" / "results.md").read_text()
+    tasks = [e["task"] for e in outcome.episodes if e["task"]["kind"] == "mission"]
+    assert tasks and all(t["episode_seconds"] == 1.0 for t in tasks)
+    # The batch flew what each mission flies alone.
+    for episode in (e for e in outcome.episodes if e["task"]["kind"] == "mission"):
+        alone = run_task(EpisodeTask(**episode["task"]))
+        assert alone["failed_energy_j"] == pytest.approx(episode["result"]["failed_energy_j"], abs=1e-9)

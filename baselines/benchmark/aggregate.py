@@ -33,6 +33,15 @@ NOMINAL_METRICS = (
     "compute_ms_per_step",
 )
 GUST_METRICS = ("perched_rmse_m", "hover_rmse_m", "compute_ms_per_step")
+MISSION_METRICS = (
+    "mission_energy_j",
+    "failed_energy_j",
+    "time_to_perch_s",
+    "perched_power_w",
+    "hover_power_w",
+    "compute_ms_per_step",
+)
+MISSION_REFERENCE = "scripted"  # the paper's pipeline: the mission's energies are compared with its
 TIMING_METRICS = ("compute_ms_per_step",)  # wall clock: the only values that differ between equal runs
 
 
@@ -85,9 +94,20 @@ def cell_record(
         }
     else:
         record["crash_rate"] = sum(bool(r["crashed"]) for r in results) / n if n else 0.0
-        metrics = {name: summary([r[name] for r in results]) for name in NOMINAL_METRICS}
+        names = MISSION_METRICS if condition == "mission" else NOMINAL_METRICS
+        metrics = {name: summary([r[name] for r in results]) for name in names}
+    if condition == "mission":
+        flown = [r["mission_energy_j"] for r in results if r["mission_energy_j"] is not None]
+        metrics["mission_energy_j"]["ci95"] = _mean_interval(flown, seed=int(incline))
     record["metrics"] = metrics
     return record
+
+
+def _mean_interval(values: list[float], seed: int) -> list[float] | None:
+    """Percentile-bootstrap 95 % interval of the mean of ``values`` (None for fewer than two)."""
+    if len(values) < 2:
+        return None
+    return list(stratified_bootstrap_ci(lambda x: float(np.mean(x)), np.asarray(values)[:, None], seed=seed))
 
 
 def group_episodes(episodes: list[dict]) -> dict[tuple[str, float, str], list[dict]]:
@@ -139,6 +159,64 @@ def across_inclines(episodes: list[dict], policies: list[str], inclines: list[fl
                 }
             )
     return {"score": "success (0/1) per nominal episode", "policies": per_policy, "improvement": pairs}
+
+
+def mission_scores(episodes: list[dict], policy: str, inclines: list[float]) -> np.ndarray:
+    """Minus each mission episode's energy, -inf where it failed: rows episodes, columns inclines.
+
+    Higher is better, and a failed mission is worse than any flown one, so
+    that the probability of improvement weighs success first, then energy.
+    """
+    cells = group_episodes(episodes)
+    columns = []
+    for incline in inclines:
+        cell = sorted(cells.get((policy, float(incline), "mission"), []), key=lambda e: e["task"]["index"])
+        energies = [(e.get("result") or {}).get("mission_energy_j") for e in cell]
+        columns.append([-np.inf if energy is None else -float(energy) for energy in energies])
+    return np.array(columns, dtype=float).T
+
+
+def mission_aggregates(
+    episodes: list[dict], records: list[dict], policies: list[str], inclines: list[float], seed: int
+) -> dict[str, Any]:
+    """Per policy: mission success over the inclines, energy against the pipeline's, P(better mission).
+
+    ``energy_ratio`` per incline is the policy's mean mission energy over the
+    pipeline's (flown missions only); the probability of improvement over the
+    pipeline is rliable's on :func:`mission_scores`, with its stratified-bootstrap interval.
+    """
+    scores = {p: mission_scores(episodes, p, inclines) for p in policies}
+    scores = {p: s for p, s in scores.items() if s.size}
+    energy = {
+        (r["policy"], r["incline_deg"]): r["metrics"]["mission_energy_j"]["mean"]
+        for r in records
+        if r["condition"] == "mission"
+    }
+    reference = scores.get(MISSION_REFERENCE)
+    per_policy = {}
+    for k, (policy, s) in enumerate(scores.items()):
+        flown = np.isfinite(s).astype(float)
+        entry: dict[str, Any] = {
+            "success": float(flown.mean()),
+            "success_ci95": list(stratified_bootstrap_ci(lambda x: float(np.mean(x)), flown, seed=seed + k)),
+            "energy_ratio": {},
+        }
+        for incline in inclines:
+            own, base = energy.get((policy, float(incline))), energy.get((MISSION_REFERENCE, float(incline)))
+            entry["energy_ratio"][f"{incline:g}"] = None if own is None or not base else own / base
+        if reference is not None and policy != MISSION_REFERENCE and reference.shape[1] == s.shape[1]:
+            entry["improvement_over_reference"] = probability_of_improvement(s, reference)
+            entry["improvement_ci95"] = list(
+                stratified_bootstrap_ci(
+                    probability_of_improvement, s, reference, seed=seed + k, vectorised=True
+                )
+            )
+        per_policy[policy] = entry
+    return {
+        "score": "minus the energy to perch and stay perched for the mission (J), -inf for a failed mission",
+        "reference": MISSION_REFERENCE,
+        "policies": per_policy,
+    }
 
 
 def generalisation_matrix(records: list[dict], trained_at: dict[str, float | None]) -> list[dict]:

@@ -28,6 +28,7 @@ from perch_gym.baselines.benchmark.episodes import (
     HOVER_REFERENCE,
     EpisodeTask,
     env_kwargs,
+    flight_result,
     import_factory,
     is_factory_source,
     one_thread,
@@ -35,10 +36,10 @@ from perch_gym.baselines.benchmark.episodes import (
     run_task,
     shared_policy,
 )
-from perch_gym.baselines.benchmark.metrics import Trace, decimated_path, episode_metrics
+from perch_gym.baselines.benchmark.metrics import Trace
 from perch_gym.memory import VehicleMemory, is_recurrent
 
-BATCHED_KINDS = ("nominal", "gust", HOVER_REFERENCE)
+BATCHED_KINDS = ("nominal", "mission", "gust", HOVER_REFERENCE)
 # The keys of a step's info that the traces and the gust tests read.
 _ROW_KEYS = (
     "time_s",
@@ -193,7 +194,6 @@ def _nominal_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]
     traces = [Trace() for _ in tasks]
     for i, trace in enumerate(traces):
         trace.record(obs[i], _row(info, i))
-    tilt = fleet.vec.envs[0].config.perch_tilt_deg
     flying = np.ones(len(tasks), dtype=bool)
     while flying.any():
         actions, walls = pilots.act(obs, flying, not traces[0].compute_s, profile)
@@ -204,10 +204,7 @@ def _nominal_batch(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]
             if ended[i]:
                 flying[i] = False
                 fleet.vec.park(i)  # its episode is over: no more steps, no autoresets
-                result = episode_metrics(traces[i], tilt)
-                if tasks[i].keep_path:
-                    result["path"] = decimated_path(traces[i])
-                yield tasks[i], result, None
+                yield tasks[i], flight_result(tasks[i], traces[i], fleet.vec.envs[i]), None
     fleet.close()
 
 
@@ -276,7 +273,7 @@ def _with_compute_ms(result: dict[str, Any]) -> dict[str, Any]:
 
 def _flights(tasks: list[EpisodeTask], profile: dict) -> Iterator[Episode]:
     kind = tasks[0].kind
-    if kind == "nominal":
+    if kind in ("nominal", "mission"):  # a mission is a nominal flight T seconds long
         return _nominal_batch(tasks, profile)
     if kind == "gust":
         return _gust_batch(tasks, profile)

@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from perch_gym.baselines.benchmark import gust
-from perch_gym.baselines.benchmark.metrics import Trace, decimated_path, episode_metrics
+from perch_gym.baselines.benchmark.metrics import Trace, decimated_path, episode_metrics, mission_metrics
 
 SCRIPTED = "scripted"
 SCRIPTED_SOURCE = "perch_gym.baselines.scripted:ScriptedPerchPolicy"
@@ -223,12 +223,23 @@ def run_nominal(env: gym.Env, policy: Any, seed: int, frames: list | None = None
     return trace
 
 
-def _nominal_result(task: EpisodeTask) -> dict[str, Any]:
-    env = make_env(task, task.episode_seconds)
-    trace = run_nominal(env, policy_factory(task.source)(env), task.seed)
-    result = episode_metrics(trace, env.unwrapped.config.perch_tilt_deg)
+def flight_result(task: EpisodeTask, trace: Trace, env: Any) -> dict[str, Any]:
+    """A nominal or mission episode's result from its trace (``env``: its env, alone or a batch's vehicle)."""
+    config = env.unwrapped.config
+    if task.kind == "mission":
+        result = mission_metrics(trace, config.perch_tilt_deg, config.hold_seconds)
+    else:
+        result = episode_metrics(trace, config.perch_tilt_deg)
     if task.keep_path:
         result["path"] = decimated_path(trace)
+    return result
+
+
+def _nominal_result(task: EpisodeTask) -> dict[str, Any]:
+    """A nominal or a mission episode (a mission's task carries its T as ``episode_seconds``)."""
+    env = make_env(task, task.episode_seconds)
+    trace = run_nominal(env, policy_factory(task.source)(env), task.seed)
+    result = flight_result(task, trace, env)
     env.close()
     return result
 
@@ -268,10 +279,10 @@ def _video_result(task: EpisodeTask) -> dict[str, Any]:
 def run_task(task: EpisodeTask) -> dict[str, Any]:
     """Run one task in this process and return its JSON-able result."""
     one_thread()
-    if task.kind == "nominal":
+    if task.kind in ("nominal", "mission"):
         return _nominal_result(task)
     if task.kind in ("gust", HOVER_REFERENCE):
         return _gust_result(task)
     if task.kind == "video":
         return _video_result(task)
-    raise ValueError(f"kind must be one of nominal, gust, hover, video; got {task.kind!r}")
+    raise ValueError(f"kind must be one of nominal, mission, gust, hover, video; got {task.kind!r}")

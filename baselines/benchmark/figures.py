@@ -129,6 +129,40 @@ def gust_figure(results: dict[str, Any], episodes: list[dict], out: Path) -> Pat
     return _save(fig, out / "gust.png")
 
 
+def mission_figure(results: dict[str, Any], out: Path) -> Path:
+    """Grouped bars per incline: missions flown (Wilson 95% CI), the flown ones' energy (bootstrap CI)."""
+    plt = _pyplot()
+    records = [r for r in results["records"] if r["condition"] == "mission"]
+    policies = list(dict.fromkeys(r["policy"] for r in records))
+    inclines = results["config"]["inclines"]
+    x = np.arange(len(inclines))
+    width = 0.8 / max(1, len(policies))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for k, policy in enumerate(policies):
+        rows = {r["incline_deg"]: r for r in records if r["policy"] == policy}
+        cells = [rows[float(a)] for a in inclines]
+        rate = np.array([c["success_rate"] for c in cells])
+        ci = np.array([c["success_ci95"] for c in cells])
+        offset = x + (k - (len(policies) - 1) / 2) * width
+        top.bar(offset, rate, width, yerr=[rate - ci[:, 0], ci[:, 1] - rate], capsize=3, label=policy)
+        energy = [c["metrics"]["mission_energy_j"] for c in cells]
+        mean = np.array([np.nan if e["mean"] is None else e["mean"] / 1000.0 for e in energy])
+        spread = np.array([[0.0, 0.0] if e["ci95"] is None else e["ci95"] for e in energy]) / 1000.0
+        errors = [
+            np.where(np.isnan(mean), 0.0, mean - spread[:, 0]),
+            np.where(np.isnan(mean), 0.0, spread[:, 1] - mean),
+        ]
+        bottom.bar(offset, mean, width, yerr=np.clip(errors, 0.0, None), capsize=3, label=policy)
+    seconds = results["config"]["mission_seconds"]
+    top.set_ylabel(f"missions flown ({seconds:g} s)")
+    top.set_ylim(0, 1.05)
+    top.legend(fontsize=8)
+    bottom.set_ylabel("mission energy (kJ)")
+    bottom.set_xticks(x, [f"{a:g}" for a in inclines])
+    bottom.set_xlabel("incline (deg)")
+    return _save(fig, out / "mission.png")
+
+
 def write_figures(results: dict[str, Any], episodes: list[dict], out: Path) -> list[Path]:
     """Every figure this run has data for."""
     if not results["policies"]:
@@ -136,4 +170,6 @@ def write_figures(results: dict[str, Any], episodes: list[dict], out: Path) -> l
     paths = [success_power_figure(results, out), trajectories_figure(results, episodes, out)]
     if results["config"]["wind"]:
         paths.append(gust_figure(results, episodes, out))
+    if results["config"]["mission"]:
+        paths.append(mission_figure(results, out))
     return paths

@@ -173,6 +173,41 @@ def episode_metrics(trace: Trace, perch_tilt_deg: float) -> dict[str, Any]:
     }
 
 
+def held_perch_index(time_s: np.ndarray, perched: np.ndarray, hold_s: float) -> int | None:
+    """The first row at which the vehicle has been perched without a break for ``hold_s``; None if never."""
+    time_s, perched = np.asarray(time_s, dtype=float), np.asarray(perched, dtype=bool)
+    start = None
+    for row, on in enumerate(perched):
+        if not on:
+            start = None
+            continue
+        start = row if start is None else start
+        if time_s[row] - time_s[start] >= hold_s - 1e-9:
+            return row
+    return None
+
+
+def mission_metrics(trace: Trace, perch_tilt_deg: float, hold_s: float) -> dict[str, Any]:
+    """A mission episode's metrics: the nominal ones, and whether the mission was flown.
+
+    The mission is to perch and stay perched to the episode's end (its
+    ``T`` seconds): ``success`` is the env's verdict at the end (perched and
+    still) with the perch never lost once held for ``hold_s``, so a bounce at
+    touchdown counts, a slip later does not. ``mission_energy_j`` is the
+    energy from the start to the end of a flown mission; a failed one's
+    energy (to its end, a crash's or T) is ``failed_energy_j`` instead.
+    """
+    result = episode_metrics(trace, perch_tilt_deg)
+    a = trace.arrays()
+    held = held_perch_index(a["time_s"], a["perched"], hold_s)
+    flown = result["success"] and held is not None and bool(a["perched"][held:].all())
+    energy = float(a["energy_j"][-1])
+    result["success"] = flown
+    result["mission_energy_j"] = energy if flown else None
+    result["failed_energy_j"] = None if flown else energy
+    return result
+
+
 def decimated_path(trace: Trace, every: int = 5) -> dict[str, list[float]]:
     """Plane-frame y/z path and time every ``every`` rows (for the trajectory figure)."""
     a = trace.arrays()

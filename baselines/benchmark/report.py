@@ -22,17 +22,19 @@ from typing import Any
 from perch_gym.atomic_files import markdown_table, write_json_atomic, write_text_atomic
 from perch_gym.baselines.benchmark.aggregate import (
     GUST_METRICS,
+    MISSION_METRICS,
     NOMINAL_METRICS,
     across_inclines,
     cell_record,
     generalisation_matrix,
     group_episodes,
+    mission_aggregates,
 )
 from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
 
 SCHEMA_PATH = Path(__file__).with_name("benchmark_schema.json")
 SCHEMA_VERSION = 1
-CSV_METRICS = tuple(dict.fromkeys(NOMINAL_METRICS + GUST_METRICS))  # every metric once
+CSV_METRICS = tuple(dict.fromkeys(NOMINAL_METRICS + GUST_METRICS + MISSION_METRICS))  # every metric once
 
 
 def git_revision() -> str | None:
@@ -66,6 +68,7 @@ def build_records(config: Any, outcome: Any) -> list[dict[str, Any]]:
     """One record per policy x incline x condition, in the order asked for."""
     cells = group_episodes(outcome.episodes)
     conditions = ("nominal", "gust") if config.wind else ("nominal",)
+    conditions += ("mission",) if config.mission else ()
     records = []
     for policy in [p for p in outcome.policies if not (p.error or p.unavailable)]:
         for incline in config.inclines:
@@ -80,6 +83,7 @@ def build_results(config: Any, outcome: Any) -> dict[str, Any]:
     """The whole of results.json."""
     records = build_records(config, outcome)
     runnable = [p.name for p in outcome.policies if not (p.error or p.unavailable)]
+    inclines = [float(a) for a in config.inclines]
     nominal = [e for e in outcome.episodes if e["task"]["kind"] == "nominal"]
     videos = sorted(
         e["result"]["video"] for e in outcome.episodes if e["task"]["kind"] == "video" and e["result"]
@@ -111,10 +115,13 @@ def build_results(config: Any, outcome: Any) -> dict[str, Any]:
         "errors": [{"policy": p.name, "error": p.error} for p in outcome.policies if p.error],
         "video_errors": _video_errors(outcome.episodes),
         "records": records,
-        "aggregates": across_inclines(nominal, runnable, [float(a) for a in config.inclines], config.seed),
+        "aggregates": across_inclines(nominal, runnable, inclines, config.seed),
         "generalisation": generalisation_matrix(
             records, {p.name: p.trained_at_deg for p in outcome.policies}
         ),
+        "mission": mission_aggregates(outcome.episodes, records, runnable, inclines, config.seed)
+        if config.mission
+        else None,
         "videos": videos,
         "profile": {
             **{part: round(seconds, 3) for part, seconds in outcome.profile.items()},
@@ -202,6 +209,48 @@ def gust_table(records: list[dict[str, Any]]) -> str:
     return markdown_table(headers, rows)
 
 
+def mission_table(results: dict[str, Any]) -> str:
+    """Per cell: the mission flown (perched to the end, the perch kept), its energy, the failed ones'."""
+    headers = ["policy", "incline (deg)", "mission flown (95% CI)", "energy (J) [95% CI]"]
+    headers += ["failed: energy (J)", "energy / pipeline's", "perched P (W)"]
+    ratios = {name: a["energy_ratio"] for name, a in results["mission"]["policies"].items()}
+    rows = []
+    for r in (r for r in results["records"] if r["condition"] == "mission"):
+        energy = r["metrics"]["mission_energy_j"]
+        interval = energy.get("ci95")
+        spread = "" if interval is None else f" [{interval[0]:.0f}, {interval[1]:.0f}]"
+        ratio = ratios.get(r["policy"], {}).get(f"{r['incline_deg']:g}")
+        rows.append(
+            [
+                r["policy"],
+                f"{r['incline_deg']:g}",
+                _rate(r),
+                "-" if energy["mean"] is None else f"{energy['mean']:.0f}{spread}",
+                _fmt(_mean(r, "failed_energy_j"), digits=4),
+                _fmt(ratio),
+                _fmt(_mean(r, "perched_power_w"), digits=4),
+            ]
+        )
+    text = markdown_table(headers, rows)
+    pairs = [
+        [name, f"{a['success']:.3f}", _improvement(a)] for name, a in results["mission"]["policies"].items()
+    ]
+    reference = results["mission"]["reference"]
+    return (
+        text
+        + "\n"
+        + markdown_table(["policy", "missions flown", f"P(better mission than {reference}) [95% CI]"], pairs)
+    )
+
+
+def _improvement(aggregate: dict[str, Any]) -> str:
+    probability = aggregate.get("improvement_over_reference")
+    if probability is None:
+        return "-"
+    low, high = aggregate["improvement_ci95"]
+    return f"{probability:.3f} [{low:.3f}, {high:.3f}]"
+
+
 def aggregate_tables(results: dict[str, Any]) -> str:
     """Rliable aggregates and probabilities of improvement, and the generalisation matrix."""
     agg = results["aggregates"]
@@ -252,6 +301,9 @@ def markdown_report(results: dict[str, Any]) -> str:
     if cfg["wind"]:
         text += f"\n## Gust ({cfg['gust_seconds']:g} s of 5 m/s along the plane's x axis)\n\n"
         text += gust_table(results["records"])
+    if cfg["mission"]:
+        text += f"\n## Mission ({cfg['mission_seconds']:g} s: perch and stay perched)\n\n"
+        text += mission_table(results)
     text += "\n## Across inclines (rliable definitions, stratified bootstrap)\n\n" + aggregate_tables(results)
     return text
 

@@ -27,7 +27,7 @@ from typing import Any
 
 from perch_gym.atomic_files import write_json_atomic
 from perch_gym.baselines.benchmark import gust
-from perch_gym.baselines.benchmark.aggregate import NOMINAL_METRICS
+from perch_gym.baselines.benchmark.aggregate import MISSION_METRICS, NOMINAL_METRICS
 from perch_gym.baselines.benchmark.backends import BACKENDS, run_tasks
 from perch_gym.baselines.benchmark.batches import new_profile
 from perch_gym.baselines.benchmark.episodes import (
@@ -44,6 +44,7 @@ DEFAULT_INCLINES = (0.0, 45.0, 90.0, 135.0, 180.0)
 DEFAULT_EPISODES = 20
 QUICK_EPISODES = 3
 QUICK_GUST_SECONDS = 10.0  # a shorter window than the paper's 25 s keeps --quick under 3 minutes
+MISSION_SECONDS = 30.0  # the mission condition: perch and stay perched this long from the start
 EXIT_POLICY_ERROR = 2
 
 
@@ -65,6 +66,9 @@ class BenchmarkConfig:
     backend: str = "local"
     resume: bool = False
     video: bool = True
+    mission: bool = False  # the mission condition (energy to perch and stay perched mission_seconds)
+    mission_seconds: float = MISSION_SECONDS
+    mission_episodes: int | None = None  # None: ``episodes``
 
     def check(self) -> BenchmarkConfig:
         """Return self, or raise UsageError naming the option and its allowed range."""
@@ -79,6 +83,9 @@ class BenchmarkConfig:
             check_option("--gust-episodes", self.gust_episodes, 1, 100_000, integer=True)
         if self.episode_seconds is not None:
             check_option("--episode-seconds", self.episode_seconds, 0.1, 600.0)
+        check_option("--mission-seconds", self.mission_seconds, 1.0, 600.0)
+        if self.mission_episodes is not None:
+            check_option("--mission-episodes", self.mission_episodes, 1, 100_000, integer=True)
         check_option("--workers", self.workers, 1, 1024, integer=True)
         if self.backend not in BACKENDS:
             raise UsageError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
@@ -196,7 +203,9 @@ def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[Ep
     common = {"randomize": config.randomize, "episode_seconds": config.episode_seconds}
     common["gust_seconds"] = config.gust_seconds
     conditions = ("nominal", "gust") if config.wind else ("nominal",)
+    conditions += ("mission",) if config.mission else ()
     counts = {"nominal": config.episodes, "gust": config.gust_episodes or config.episodes}
+    counts["mission"] = config.mission_episodes or config.episodes
     tasks = []
     for policy in runnable:
         for incline in config.inclines:
@@ -206,7 +215,10 @@ def build_tasks(config: BenchmarkConfig, policies: list[PolicyEntry]) -> list[Ep
                     task = EpisodeTask(
                         policy.name, policy.source, policy.action_type, incline, kind, index, seed
                     )
-                    tasks.append(replace(task, keep_path=index == 0, **common))
+                    task = replace(task, keep_path=index == 0, **common)
+                    if kind == "mission":  # a nominal flight as long as the mission
+                        task = replace(task, episode_seconds=config.mission_seconds, keep_path=False)
+                    tasks.append(task)
     if config.wind:
         for incline in config.inclines:
             for index in range(counts["gust"]):
@@ -261,12 +273,14 @@ def _cached(path: Path, task: EpisodeTask) -> dict[str, Any] | None:
 # The values each kind of result must hold for the report: flags (bool) and numbers (or None).
 _RESULT_FLAGS = {
     "nominal": ("success", "crashed"),
+    "mission": ("success", "crashed"),
     "gust": ("perched", "held"),
     "hover": ("held",),
     "video": ("success",),
 }
 _RESULT_NUMBERS = {
     "nominal": (*NOMINAL_METRICS, "compute_ms_per_step"),
+    "mission": MISSION_METRICS,
     "gust": ("rmse_m", "compute_ms_per_step"),
     "hover": ("rmse_m", "compute_ms_per_step"),
     "video": ("frames",),
@@ -386,6 +400,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--episode-seconds", type=float, default=None, help="episode time limit, s (default: env's)"
     )
     parser.add_argument(
+        "--mission",
+        action="store_true",
+        help="add the mission condition: the energy to perch and stay perched --mission-seconds from "
+        "the start, in episodes of that length (not part of --quick)",
+    )
+    parser.add_argument(
+        "--mission-seconds",
+        type=float,
+        default=MISSION_SECONDS,
+        help="the mission's length T, s, in [1, 600]",
+    )
+    parser.add_argument(
+        "--mission-episodes", type=int, default=None, help="mission episodes per cell (default: --episodes)"
+    )
+    parser.add_argument(
         "--quick",
         action="store_true",
         help=f"{QUICK_EPISODES} episodes per cell, all five inclines, the gust with a "
@@ -441,6 +470,9 @@ def config_from_args(args: argparse.Namespace) -> BenchmarkConfig:
         backend=args.backend,
         resume=args.resume,
         video=args.video,
+        mission=args.mission,
+        mission_seconds=args.mission_seconds,
+        mission_episodes=args.mission_episodes,
     ).check()
 
 
