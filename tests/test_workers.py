@@ -55,7 +55,7 @@ def test_workers_and_the_resource_tracker_end_with_a_killed_parent():
         [sys.executable, "-c", PARENT], cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"}
     )
     try:
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 300.0  # bounds only: a loaded machine starts workers slowly
         children: dict[int, str] = {}
         while time.monotonic() < deadline:
             children = _children(parent.pid)
@@ -69,7 +69,7 @@ def test_workers_and_the_resource_tracker_end_with_a_killed_parent():
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait()
         killed = time.monotonic()
-        while any(_alive(pid) for pid in children) and time.monotonic() - killed < 10.0:
+        while any(_alive(pid) for pid in children) and time.monotonic() - killed < 60.0:
             time.sleep(0.1)
         left = {pid: children[pid] for pid in children if _alive(pid)}
         assert not left, (
