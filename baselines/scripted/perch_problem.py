@@ -2,8 +2,9 @@
 
 :class:`PerchProblem` defines one perching manoeuvre in the world frame: from
 hover in front of a plane of incline alpha to a point near it with the thrust
-direction parallel to the plane normal (positive thrust up to 120 deg, cases
-a and b; reversed thrust beyond, case c). :class:`PerchLimits` holds the speed,
+direction parallel to the plane normal (positive thrust up to 95 deg; reversed
+thrust above, as the paper's case c, which starts at 120 deg: see
+``REVERSED_TRAJECTORY_ABOVE_DEG``). :class:`PerchLimits` holds the speed,
 thrust and tilt-rate limits along the way. The problem only states what is
 wanted; :mod:`perch_gym.baselines.scripted.perch_planner` solves it.
 """
