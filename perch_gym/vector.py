@@ -36,6 +36,7 @@ from gymnasium.vector.utils import batch_space
 from perch_gym import control, kernel
 from perch_gym._jit import COMPILED, jit, jit_parallel, mujoco_handles, prange, records
 from perch_gym.envs import task
+from perch_gym.envs.info import INFO_KEYS, verdict
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE, fill_observation
 from perch_gym.envs.perch import PerchEnv
 from perch_gym.envs.task import REWARD_TERMS
@@ -228,7 +229,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         first = sims[0]
         self._pad_height = first.pad_height_m
         self._action_type = control.action_index(self.envs[0].action_type)
-        self._rules = self.envs[0]._rules
+        self._rules = self.envs[0].rules
         self._bind()
         self._layout = first.kernel_layout  # one scene: the same indices for every vehicle
         own = first.kernel_constants()
@@ -259,8 +260,8 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._times = np.zeros(n)
         self._timestep = float(first.model.opt.timestep)
         # The wind played per step (turbulence): each vehicle's block of values and its own cursor.
-        self._wind_played = not self.envs[0]._wind.steady
-        steps = self.envs[0]._wind.series.block_steps if self._wind_played else 1
+        self._wind_played = not self.envs[0].episode_wind.steady
+        steps = self.envs[0].episode_wind.series.block_steps if self._wind_played else 1
         self._wind_blocks = np.zeros((n, steps, 3))
         self._wind_cursors = np.zeros(n, dtype=np.intp)
         self._rows = np.arange(n)
@@ -280,12 +281,12 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._hover_powers[i] = sim.hover_power_w
         self._max_speeds[i] = sim.params.rotor.max_speed_rad_s
         self._incline_rads[i] = np.radians(sim.incline_deg)
-        self._previous_actions[i] = env._previous_action
-        self._progress[i] = env._progress
+        self._previous_actions[i] = env.previous_action
+        self._progress[i] = env.progress
         self._energies[i], self._times[i] = sim.energy_j, sim.time_s
         self._obs[i] = obs
         if self._wind_played:
-            self._wind_blocks[i], self._wind_cursors[i] = env._wind.block, env._wind.cursor
+            self._wind_blocks[i], self._wind_cursors[i] = env.episode_wind.block, env.episode_wind.cursor
 
     # ------------------------------------------------------------- the API
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
@@ -389,7 +390,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         cursors = self._wind_cursors
         cursors += 1
         for i in np.flatnonzero(cursors == self._wind_blocks.shape[1]):
-            self._wind_blocks[i], cursors[i] = self.envs[i]._wind.next_block(), 0
+            self._wind_blocks[i], cursors[i] = self.envs[i].episode_wind.next_block(), 0
         self._configs["wind"] = self._wind_blocks[self._rows, cursors]
 
     def _infos(self) -> dict[str, np.ndarray]:
@@ -397,7 +398,10 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         outs, states, flags, at = self._outs, self._states, self._flags, kernel.OUT_SLICES
         error = flags[:, _ERROR]
         pads = (outs[:, at["pads"]] > 0.5) & ~error[:, None]
-        perched_time = np.where(error, 0.0, self._progress[:, task.PERCHED_TIME])
+        hold = self.envs[0].config.hold_seconds
+        perched, perched_time, success = verdict(
+            flags[:, _PERCHED], flags[:, _CRASHED], error, self._progress[:, task.PERCHED_TIME], hold
+        )
         info = {
             "time_s": self._times.copy(),
             "incline_deg": np.degrees(self._incline_rads),
@@ -408,7 +412,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             "proximity_gain": outs[:, at["gain"]].copy(),
             "motor_commands": outs[:, at["command"]].copy(),
             "guard_contacts": pads,
-            "perched": flags[:, _PERCHED] & ~error,
+            "perched": perched,
             "crashed": flags[:, _CRASHED].copy(),
             "physics_error": error.copy(),
             "power_w": outs[:, kernel.OUT_POWER].copy(),
@@ -416,9 +420,10 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             "hover_power_w": self._hover_powers.copy(),
             "wind_m_s": self._configs["wind"].copy(),
             "perched_time_s": perched_time,
-            "is_success": ~flags[:, _CRASHED] & (perched_time >= self.envs[0].config.hold_seconds - 1e-9),
+            "is_success": success,
             "impact_speed_m_s": np.where(error, 0.0, outs[:, kernel.OUT_IMPACT]),
         }
+        assert tuple(info) == INFO_KEYS  # the single env's keys, in its order
         for k, name in enumerate(REWARD_TERMS):
             info[f"reward_{name}"] = self._terms[:, k].copy()
         return {**info, **{f"_{key}": self._all_valid for key in info}}

@@ -78,7 +78,7 @@ def test_realised_sigma_through_the_env(physics_dt, control_dt):
         control_dt=control_dt,
     )
     wind = winds(env, round(200.0 / control_dt), seed=0)  # 200 s: 1,000 correlation times L / V
-    params = env.unwrapped._wind.series.turbulence
+    params = env.unwrapped.episode_wind.series.turbulence
     np.testing.assert_allclose(wind.mean(axis=0), [0.0, speed, 0.0], atol=0.05 * speed)
     sigma = intensity * speed
     np.testing.assert_allclose(wind[:, 1].std(), sigma, rtol=0.10)  # along the wind
@@ -101,7 +101,7 @@ def test_the_drag_follows_the_turbulent_wind():
         if terminated or truncated:
             break
         force = sim.data.xfrc_applied[sim.body_id, :3]
-        for wind, out in ((held, errors), (env.unwrapped._wind.mean_m_s, mean_errors)):
+        for wind, out in ((held, errors), (env.unwrapped.episode_wind.mean_m_s, mean_errors)):
             relative = sim.data.qvel[:3] - wind
             drag = -half_rho_cda * np.linalg.norm(relative) * relative
             out.append(np.linalg.norm(force - drag) / np.linalg.norm(force))

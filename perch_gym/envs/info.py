@@ -1,4 +1,10 @@
-"""The ``info`` dict of one step of the single env (the batched env's has the same keys, stacked)."""
+"""The ``info`` of a step: its keys, and the verdict rules both envs share.
+
+The single env builds its dict with :func:`step_info`; the batched env
+(:mod:`perch_gym.vector`) stacks the same keys, in :data:`INFO_KEYS` order plus
+one ``reward_<term>`` per reward term, and both take the verdict (perched,
+perched time, ``is_success``) from :func:`verdict`, on a number or an array.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +16,24 @@ from perch_gym import kernel
 from perch_gym.sim import QuadSim
 
 _POSITION, _VELOCITY = kernel.STATE_SLICES["position"], kernel.STATE_SLICES["velocity"]
+# Every step's info keys, in order (then reward_<term> for each reward term).
+INFO_KEYS = (
+    "time_s", "incline_deg", "position", "velocity", "thrust_n", "rotor_speed_rad_s", "proximity_gain",
+    "motor_commands", "guard_contacts", "perched", "crashed", "physics_error", "power_w", "energy_j",
+    "hover_power_w", "wind_m_s", "perched_time_s", "is_success", "impact_speed_m_s",
+)  # fmt: skip
+
+
+def verdict(perched: Any, crashed: Any, physics_error: Any, perched_time: Any, hold_seconds: float) -> tuple:
+    """``(perched, perched_time_s, is_success)`` as the info reports them, for one vehicle or an array.
+
+    A diverged step reports nothing perched and no perched time; success is
+    perched without a break for ``hold_seconds``, not crashed, not diverged.
+    """
+    ok = np.logical_not(physics_error)
+    perched_time = np.where(ok, perched_time, 0.0)
+    success = np.logical_not(crashed) & ok & (perched_time >= hold_seconds - 1e-9)
+    return np.logical_and(perched, ok), perched_time, success
 
 
 def step_info(
@@ -21,9 +45,11 @@ def step_info(
     terms: dict[str, float],
     perched_time: float,
     hold_seconds: float,
+    impact_speed_m_s: float,
     physics_error: bool = False,
 ) -> dict[str, Any]:
     """The step's info: the vehicle, its contacts and power, the verdict, each reward term."""
+    perched, perched_time, success = verdict(perched, crashed, physics_error, perched_time, hold_seconds)
     info = {
         "time_s": sim.time_s,
         "incline_deg": sim.incline_deg,
@@ -41,9 +67,11 @@ def step_info(
         "energy_j": sim.energy_j,
         "hover_power_w": sim.hover_power_w,
         "wind_m_s": sim.wind_m_s(),
-        "perched_time_s": perched_time if not physics_error else 0.0,
-        "is_success": bool(not crashed and not physics_error and perched_time >= hold_seconds - 1e-9),
+        "perched_time_s": float(perched_time),
+        "is_success": bool(success),
+        "impact_speed_m_s": 0.0 if physics_error else float(impact_speed_m_s),
     }
+    assert tuple(info) == INFO_KEYS  # the batched env's keys, in its order
     for name, value in terms.items():
         info[f"reward_{name}"] = float(value)
     return info

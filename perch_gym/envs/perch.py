@@ -32,7 +32,7 @@ from perch_gym.params import (
     apply_overrides,
     check_override,
 )
-from perch_gym.sim import MIN_START_HEIGHT_M, QuadSim, compute_n_substeps
+from perch_gym.sim import MIN_START_HEIGHT_M, QuadSim
 from perch_gym.validation import check_bool, check_integer, check_real, check_vector3
 
 __all__ = ["OBS_SIZE", "OBS_SLICES", "PerchEnv"]
@@ -94,6 +94,14 @@ class PerchEnv(gym.Env):
     (*) At least :meth:`min_start_distance`, the start clear of the board with
     its largest noise: 0.335 m by default, 0.508 m with ``randomize=True``.
 
+    ## Episode state shared with the batched env
+    :class:`perch_gym.vector.PerchVectorEnv` resets each vehicle through this
+    env and steps it in compiled code, from these: ``rules`` (the task's rules,
+    :func:`task.make_rules`), ``progress`` (distance to the perch point,
+    perched time, steps), ``previous_action`` (the last clipped action) and
+    ``episode_wind`` (the wind played over the episode). Read them; the envs
+    write them.
+
     ## Version History
     - v0: initial release.
     """
@@ -149,14 +157,14 @@ class PerchEnv(gym.Env):
         self._mass_override = (
             check_override("mass_kg", self.vehicle["mass_kg"]) if "mass_kg" in self.vehicle else None
         )
-        self.config = self._make_config(
+        self.config = task.make_config(
             start_distance=start_distance,
             reset_noise_scale=reset_noise_scale,
             start_attitude=start_attitude,
             max_episode_seconds=max_episode_seconds,
             **task_overrides,
         )
-        self._wind = EpisodeWind(
+        self.episode_wind = EpisodeWind(
             wind_speed,
             wind_dir_deg,
             turbulence,
@@ -178,17 +186,17 @@ class PerchEnv(gym.Env):
             ground_effect=ground_effect,
             mass_kg=self._mass_override,
         )
-        self.sim.set_wind(self._wind.mean_m_s)
+        self.sim.set_wind(self.episode_wind.mean_m_s)
         self._check_placement()
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-OBS_LIMITS, OBS_LIMITS, dtype=np.float32)
         self._renderer = (
             EpisodeRenderer(self.sim, render_mode, self.width, self.height) if render_mode else None
         )
-        self._previous_action = np.zeros(4, dtype=np.float32)
+        self.previous_action = np.zeros(4, dtype=np.float32)
         self._last_obs = np.zeros(OBS_SIZE, dtype=np.float32)
-        self._rules = task.make_rules(self.config)
-        self._progress = np.zeros(task.PROGRESS_SIZE)  # distance to the perch point, perched time, steps
+        self.rules = task.make_rules(self.config)
+        self.progress = np.zeros(task.PROGRESS_SIZE)  # distance to the perch point, perched time, steps
         self._terms = np.zeros(len(REWARD_TERMS))
         self._final: tuple[bool, bool, dict[str, Any]] | None = None  # set when an episode ends
         self._warned_after_end = False
@@ -275,17 +283,6 @@ class PerchEnv(gym.Env):
             self._incline_range, self.config, self.randomize = old
             raise
 
-    @staticmethod
-    def _make_config(**overrides: Any) -> TaskConfig:
-        fields = {f.name for f in dataclasses.fields(TaskConfig)}
-        unknown = sorted(set(overrides) - fields)
-        if unknown:
-            raise ValueError(f"unknown argument(s) {unknown}; task fields: {sorted(fields)}")
-        checked = {k: task.check_task_value(k, v) for k, v in overrides.items()}
-        config = dataclasses.replace(TaskConfig(), **checked)
-        compute_n_substeps(config.control_dt, config.physics_dt)  # raises on a bad pair
-        return config
-
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode hovering in front of a freshly posed board."""
@@ -307,28 +304,17 @@ class PerchEnv(gym.Env):
                 rng,
             )
         self.sim.set_plane(incline, yaw, offset, cfg.start_distance)
-        noise = cfg.reset_noise_scale
-        start_extra = self.ranges.start_position_m if self.randomize else 0.0
-        vel_extra = self.ranges.start_velocity_m_s if self.randomize else 0.0
-        plane_z = self.sim.plane_rot[:, 2]
-        position = self.sim.plane_centre - cfg.start_distance * plane_z
-        position += rng.uniform(-1, 1, 3) * (cfg.start_position_noise_m * noise + start_extra)
-        velocity = rng.uniform(-1, 1, 3) * (cfg.start_velocity_noise_m_s * noise + vel_extra)
-        tilt = rng.uniform(-1, 1, 2) * cfg.start_tilt_noise_rad * noise
-        rates = rng.uniform(-1, 1, 3) * cfg.start_rate_noise_rad_s * noise
-        quat = task.start_quaternion(math.radians(yaw), tilt, cfg.start_attitude * math.radians(incline))
-        self.sim.reset(position, quat, velocity, rates)
-        if not self._wind.steady:
-            self.sim.set_wind(self._wind.reset(rng))
-        self._previous_action[:] = 0.0
-        self._progress[:] = 0.0
+        self.sim.reset(*placement.draw_start(self.sim, cfg, incline, yaw, self.ranges, self.randomize, rng))
+        if not self.episode_wind.steady:
+            self.sim.set_wind(self.episode_wind.reset(rng))
+        self.previous_action[:] = 0.0
+        self.progress[:] = 0.0
         self._final = None
         self._warned_after_end = False
         state = self.sim.plane_state_vector()
-        self._progress[task.PROGRESS_DISTANCE] = task.perch_distance(state[_POSITION], self.sim.pad_height_m)
+        self.progress[task.PROGRESS_DISTANCE] = task.perch_distance(state[_POSITION], self.sim.pad_height_m)
         obs = self._observation(state, np.zeros(4, dtype=bool))
-        info = self._info(state, np.zeros(4, dtype=bool), False, False, dict.fromkeys(REWARD_TERMS, 0.0))
-        info["impact_speed_m_s"] = 0.0
+        info = self._info(state, np.zeros(4, dtype=bool), False, False, dict.fromkeys(REWARD_TERMS, 0.0), 0.0)
         return obs, info
 
     # ------------------------------------------------------------------- step
@@ -348,9 +334,9 @@ class PerchEnv(gym.Env):
         if self._final is not None:
             return self._step_after_end()
         physics_error = self.sim.step(clipped, self._action_index)
-        if not self._wind.steady:  # the wind over the next step, reported in this step's info
-            self.sim.set_wind(self._wind.advance())
-        self._previous_action[:] = clipped
+        if not self.episode_wind.steady:  # the wind over the next step, reported in this step's info
+            self.sim.set_wind(self.episode_wind.advance())
+        self.previous_action[:] = clipped
         if physics_error:
             return self._end(*self._physics_error_step())
         obs, reward, crashed, truncated, info = self._task_step()
@@ -366,7 +352,7 @@ class PerchEnv(gym.Env):
         contacts = sim.contacts()
         state = sim.plane_state_vector()
         crashed, perched, truncated, reward = task.evaluate_step(
-            self._rules,
+            self.rules,
             state,
             contacts.pads_on_board,
             contacts.pad_elsewhere,
@@ -376,22 +362,20 @@ class PerchEnv(gym.Env):
             sim.pad_height_m,
             sim.step_energy_j(),
             sim.hover_power_w,
-            self._progress,
+            self.progress,
             self._terms,
         )
         terms = dict(zip(REWARD_TERMS, self._terms.tolist()))
         obs = self._observation(state, contacts.pads_on_board)
-        info = self._info(state, contacts.pads_on_board, perched, crashed, terms)
-        info["impact_speed_m_s"] = contacts.impact_speed_m_s
+        info = self._info(state, contacts.pads_on_board, perched, crashed, terms, contacts.impact_speed_m_s)
         return obs, float(reward), bool(crashed), bool(truncated), info
 
     def _physics_error_step(self):
         """The terminal transition of a diverged simulation: last good observation, crash penalty."""
         state = self.sim.plane_state_vector()
-        reward = task.physics_error_step(self._rules, state, self._terms)
+        reward = task.physics_error_step(self.rules, state, self._terms)
         terms = dict(zip(REWARD_TERMS, self._terms.tolist()))
-        info = self._info(state, np.zeros(4, dtype=bool), False, True, terms, physics_error=True)
-        info["impact_speed_m_s"] = 0.0
+        info = self._info(state, np.zeros(4, dtype=bool), False, True, terms, 0.0, physics_error=True)
         return self._last_obs.copy(), float(reward), True, False, info
 
     def _end(self, obs, reward, terminated, truncated, info):
@@ -420,17 +404,19 @@ class PerchEnv(gym.Env):
             self.sim.params.rotor.max_speed_rad_s,
             pads,
             math.radians(self.sim.incline_deg),
-            self._previous_action,
+            self.previous_action,
             OBS_LIMITS,
             obs,
         )
         self._last_obs = obs
         return obs.copy()
 
-    def _info(self, state, pads, perched, crashed, terms, physics_error=False) -> dict[str, Any]:
-        perched_time = float(self._progress[task.PERCHED_TIME])
+    def _info(self, state, pads, perched, crashed, terms, impact, physics_error=False) -> dict[str, Any]:
+        perched_time = float(self.progress[task.PERCHED_TIME])
         hold = self.config.hold_seconds
-        return step_info(self.sim, state, pads, perched, crashed, terms, perched_time, hold, physics_error)
+        return step_info(
+            self.sim, state, pads, perched, crashed, terms, perched_time, hold, impact, physics_error
+        )
 
     # ---------------------------------------------------------------- render
     @property

@@ -11,11 +11,39 @@ import math
 
 import numpy as np
 
-from perch_gym.envs.task import TaskConfig
+from perch_gym.envs.task import TaskConfig, start_quaternion
 from perch_gym.params import RandomizationRanges
 from perch_gym.sim import BOARD_FLOOR_CLEARANCE_M, MIN_START_HEIGHT_M, QuadSim
 
 START_CLEARANCE_M = 0.05  # m, least gap between the vehicle (any geom) and the board at the start
+
+
+def draw_start(
+    sim: QuadSim,
+    config: TaskConfig,
+    incline_deg: float,
+    yaw_deg: float,
+    ranges: RandomizationRanges,
+    randomize: bool,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The episode's start (position, quaternion, velocity, body rates) in front of the posed board.
+
+    ``start_distance`` out along plane -z from the board's centre, turned
+    ``start_attitude`` of the way to the perched attitude, each part with
+    uniform noise (scaled by ``reset_noise_scale``, widened by ``ranges`` when
+    randomised); drawn from ``rng`` in that order.
+    """
+    noise = config.reset_noise_scale
+    start_extra = ranges.start_position_m if randomize else 0.0
+    vel_extra = ranges.start_velocity_m_s if randomize else 0.0
+    position = sim.plane_centre - config.start_distance * sim.plane_rot[:, 2]
+    position += rng.uniform(-1, 1, 3) * (config.start_position_noise_m * noise + start_extra)
+    velocity = rng.uniform(-1, 1, 3) * (config.start_velocity_noise_m_s * noise + vel_extra)
+    tilt = rng.uniform(-1, 1, 2) * config.start_tilt_noise_rad * noise
+    rates = rng.uniform(-1, 1, 3) * config.start_rate_noise_rad_s * noise
+    turn = config.start_attitude * math.radians(incline_deg)
+    return position, start_quaternion(math.radians(yaw_deg), tilt, turn), velocity, rates
 
 
 def start_noise_m(config: TaskConfig, ranges: RandomizationRanges, randomize: bool) -> float:

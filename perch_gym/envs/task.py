@@ -8,8 +8,10 @@ reports every weighted term in ``info["reward_<term>"]`` and returns their sum.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -213,6 +215,20 @@ TASK_RULES = np.dtype(
 PROGRESS_DISTANCE, PERCHED_TIME, STEPS = 0, 1, 2
 PROGRESS_SIZE = 3
 _W_PROGRESS, _W_ALIGNMENT, _W_CONTACT, _W_PERCHED, _W_POWER, _W_CRASH = range(len(REWARD_TERMS))
+
+
+def make_config(**overrides: Any) -> TaskConfig:
+    """The default :class:`TaskConfig` with ``overrides``, each checked; ValueError naming a bad one."""
+    from perch_gym.sim import compute_n_substeps
+
+    fields = {f.name for f in dataclasses.fields(TaskConfig)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise ValueError(f"unknown argument(s) {unknown}; task fields: {sorted(fields)}")
+    checked = {k: check_task_value(k, v) for k, v in overrides.items()}
+    config = dataclasses.replace(TaskConfig(), **checked)
+    compute_n_substeps(config.control_dt, config.physics_dt)  # raises on a bad pair
+    return config
 
 
 def make_rules(config: TaskConfig) -> np.ndarray:
