@@ -45,9 +45,11 @@ plugins:
             docstring_style: google
             # perch_gym.baselines, .train and .envs_assets live in top-level folders that
             # setuptools installs inside perch_gym (pyproject's package-dir); this extension
-            # hangs them under perch_gym so that griffe documents them by their import names.
+            # hangs them under perch_gym so that griffe documents them by their import names;
+            # the second shows the docstrings' Sphinx roles as inline code.
             extensions:
               - docs/_griffe/package_dir.py:PackageDirExtension
+              - docs/_griffe/package_dir.py:SphinxRolesExtension
             show_root_heading: true
             show_root_full_path: true
             show_source: false

@@ -193,3 +193,16 @@ def test_the_cards_page_includes_every_shipped_card() -> None:
     included = re.findall(r'^--8<-- "train/policies/([^"]+)\.md"$', page, flags=re.MULTILINE)
     shipped = sorted(p.stem for p in (ROOT / "train" / "policies").glob("*.md"))
     assert shipped and sorted(included) == shipped
+
+
+def test_sphinx_roles_become_inline_code_on_the_site() -> None:
+    """The griffe extension the API pages use: each role shown as code of its target."""
+    import importlib.util
+
+    pytest.importorskip("griffe")  # the docs extra
+    spec = importlib.util.spec_from_file_location("package_dir", ROOT / "docs" / "_griffe" / "package_dir.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = "See :func:`perch_gym.policies.load_policy`, :class:`~perch_gym.memory.VehicleMemory`, :data:`X`."
+    assert module.plain_roles(text) == "See `perch_gym.policies.load_policy`, `VehicleMemory`, `X`."
+    assert "SphinxRolesExtension" in (ROOT / "mkdocs.yml").read_text()

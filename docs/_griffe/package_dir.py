@@ -1,4 +1,4 @@
-"""Griffe extension: document the folders that setuptools installs inside perch_gym.
+"""Griffe extensions: the folders setuptools installs inside perch_gym, and plain Sphinx roles.
 
 ``pyproject.toml`` maps ``perch_gym.baselines``, ``perch_gym.train`` and
 ``perch_gym.envs_assets`` to the top-level folders ``baselines/``, ``train/``
@@ -11,6 +11,7 @@ API pages show the names users import.
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -44,3 +45,32 @@ class PackageDirExtension(griffe.Extension):
             module = loader.load(folder, try_relative_path=True)
             loader.modules_collection.members.pop(folder.name, None)
             pkg.set_member(name, module)
+
+
+# A Sphinx cross-reference role in a docstring: :func:`name`, :class:`~pkg.Name`, ...
+SPHINX_ROLE = re.compile(
+    r":(?:py:)?(?:class|func|meth|mod|attr|data|exc|obj|const):`~?([^`<]+?)(?:\s*<[^>]*>)?`"
+)
+
+
+def plain_roles(text: str) -> str:
+    """``text`` with each Sphinx role shown as inline code of its target (a ``~`` keeps the last name)."""
+
+    def code(match: re.Match) -> str:
+        whole = match.group(0)
+        target = match.group(1).strip()
+        return f"`{target.rsplit('.', 1)[-1]}`" if ":`~" in whole else f"`{target}`"
+
+    return SPHINX_ROLE.sub(code, text)
+
+
+class SphinxRolesExtension(griffe.Extension):
+    """Show the docstrings' Sphinx roles (written for Python's help and IDEs) as inline code on the site.
+
+    mkdocstrings renders Markdown; a raw ``:func:`x``` would reach the page as it is written.
+    """
+
+    def on_instance(self, *, obj: griffe.Object, **kwargs: Any) -> None:
+        """Rewrite the roles of every object's docstring as it is loaded."""
+        if obj.docstring is not None:
+            obj.docstring.value = plain_roles(obj.docstring.value)
