@@ -106,4 +106,5 @@ nav:
       - Benchmark: api/benchmark.md
       - Parameters: api/params.md
       - Wind: api/wind.md
+  - Glossary: glossary.md
   - Changelog: changelog.md
