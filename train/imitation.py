@@ -90,7 +90,7 @@ RESUMED_IF_SAVED = (
 SCHEDULE_OPTIONS = (
     "rounds", "expert_episodes", "episodes_per_round", "mixed_rounds", "expert_share", "share_step",
     "share_floor", "first_epochs", "epochs", "lr_decay", "perched_weight", "hold_labels", "hold_margin",
-    "hold_slide_gain", "student", "window", "batch_episodes", "max_minutes",
+    "hold_slide_gain", "student", "window", "batch_episodes", "max_minutes", "final_epochs", "halve_every",
 )  # fmt: skip
 
 
@@ -352,6 +352,8 @@ _SCHEDULE_HELP = (
     ("lr_decay", float, "round r's fit has the learning rate times lr_decay^(r-1), in [0.01, 1]"),
     ("max_minutes", float, "no new round starts after this much wall clock (then the final fit)"),
     ("batch_episodes", int, "with --student lstm: whole episodes per batch of the fit"),
+    ("final_epochs", int, "passes over all the data in the final fit, after the last round"),
+    ("halve_every", int, "the final fit halves its learning rate every this many epochs"),
 )
 
 
