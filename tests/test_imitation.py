@@ -203,3 +203,35 @@ def test_an_lstm_student_resumes_with_its_episodes_and_saves_a_recurrent_policy(
     assert is_recurrent(policy)
     action, memory = policy.predict(np.zeros((3, 32), dtype=np.float32), None, np.ones(3, bool))
     assert action.shape == (3, 4) and memory[0].shape[1] == 3
+
+
+def test_a_history_student_fits_the_stacks_it_flies_with_and_loads_as_a_history_policy(tmp_path):
+    from pathlib import Path
+
+    from perch_gym.memory import ObservationHistory, is_recurrent
+    from perch_gym.train.imitation import DaggerRun, _checked_config, _restore_or_start, load_hyperparams
+
+    card = imitate(small_run(tmp_path, "--history", "3", "--rounds", "1", "--first-epochs", "2"))
+    out = tmp_path / "run"
+    assert card["history"] == 3 and card["sb3_class"] == "ppo"
+    policy = load_policy(out / "model.zip")
+    assert is_recurrent(policy) and policy.normalisation.obs_mean.shape == (96,)
+    # The fit's inputs are what the policy stacks in flight, episode by episode.
+    args = build_parser().parse_args(
+        ["--out", str(out), "--resume", "--rounds", "1", "--final-episodes", "1"]
+    )
+    saved = json.loads((out / "state.json").read_text())
+    _restore_or_start(args, saved)
+    config = _checked_config(args)
+    run = DaggerRun(args, config, load_hyperparams("ppo", args.env, Path(args.hyperparams_file)))
+    run.resume(saved)
+    inputs, history, row = run.inputs(), ObservationHistory(3, 32), 0
+    for length in run.lengths:
+        state = None
+        for t in range(length):
+            expected, state = history.stack(run.observations[row], state, np.array([t == 0]))
+            np.testing.assert_array_equal(inputs[row], expected)
+            row += 1
+    run.close()
+    with pytest.raises(UsageError, match="--history"):
+        imitate(small_run(tmp_path / "lstm", "--student", "lstm", "--history", "2"))

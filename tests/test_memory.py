@@ -165,9 +165,8 @@ def test_observation_history_stacks_as_sb3s_frame_stack_across_autoresets():
 @pytest.fixture(scope="module")
 def history_run(tmp_path_factory):
     """A small PPO run on 3 observations side by side: its card and folder."""
-    from tests.test_train import run_args
-
     from perch_gym.train.cli import train
+    from tests.test_train import run_args
 
     tmp = tmp_path_factory.mktemp("history")
     return train(run_args(tmp, "ppo", "--history", "3")), tmp / "ppo"
@@ -191,7 +190,10 @@ def test_history_is_refused_where_the_model_cannot_stack(tmp_path):
     from perch_gym.train.cli import build_parser, train
     from perch_gym.validation import UsageError
 
-    for algo, value, match in (("ppo", "0", "--history must be"), ("recurrentppo", "2", "--history works with")):
+    for algo, value, match in (
+        ("ppo", "0", "--history must be"),
+        ("recurrentppo", "2", "--history works with"),
+    ):
         args = build_parser().parse_args(["--algo", algo, "--history", value, "--out", str(tmp_path / algo)])
         with pytest.raises(UsageError, match=match):
             train(args)

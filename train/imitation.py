@@ -49,6 +49,7 @@ from perch_gym.cli_checks import (
     parse_env_kwargs,
 )
 from perch_gym.envs.observation import OBS_SIZE
+from perch_gym.memory import ObservationHistory
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, relabel_still
 from perch_gym.train.run_files import (
@@ -84,13 +85,14 @@ RESUMED_KEYS = ("env", "env_kwargs", "seed", "hyperparams_file", "expert_episode
 RESUMED_IF_SAVED = (
     "perched_weight", "dataset", "hold_labels", "hold_margin", "hold_slide_gain", "student", "window",
     "mixed_rounds", "expert_share", "share_step", "share_floor", "first_epochs", "epochs", "lr_decay",
-    "batch_episodes",
+    "batch_episodes", "history",
 )  # fmt: skip
 # The schedule's fields that have a command-line option of the same name.
 SCHEDULE_OPTIONS = (
     "rounds", "expert_episodes", "episodes_per_round", "mixed_rounds", "expert_share", "share_step",
     "share_floor", "first_epochs", "epochs", "lr_decay", "perched_weight", "hold_labels", "hold_margin",
     "hold_slide_gain", "student", "window", "batch_episodes", "max_minutes", "final_epochs", "halve_every",
+    "history",
 )  # fmt: skip
 
 
@@ -129,6 +131,8 @@ class ImitationConfig:
             four-pad state below 0.3 m/s with the hold plus this many times
             the speed (per m/s) instead of a sharp step to the push.
         student: ``"mlp"`` (PPO's MlpPolicy) or ``"lstm"`` (RecurrentPPO's MlpLstmPolicy).
+        history: with the ``mlp`` student, the observations it reads side by side (as
+            ``perch-gym train --history``; 1: the current one).
         batch_episodes, window: the LSTM's fit: whole episodes per batch, and
             steps per back-propagation window (``batch_size`` is the MLP's).
 
@@ -156,6 +160,7 @@ class ImitationConfig:
     student: str = "mlp"
     batch_episodes: int = 8
     window: int = 100
+    history: int = 1
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -170,6 +175,7 @@ class ImitationConfig:
             ("batch_size", 1, 1_000_000),
             ("batch_episodes", 1, 10_000),
             ("window", 1, 100_000),
+            ("history", 1, 1000),
         ):
             value = getattr(self, name)
             if not (isinstance(value, int) and lo <= value <= hi):
@@ -187,6 +193,10 @@ class ImitationConfig:
         check_number("hold_slide_gain", self.hold_slide_gain, 0.0, 100.0)
         if self.student not in STUDENTS:
             raise ValueError(f"student must be one of {tuple(STUDENTS)}, got {self.student!r}")
+        if self.history > 1 and self.student != "mlp":
+            raise ValueError(
+                f"history works with the mlp student (the LSTM keeps its own memory), got {self.history}"
+            )
 
     def expert_share_in(self, round_number: int) -> float:
         """The probability that the pipeline flies a step of round ``round_number`` (1, 2, ...)."""
@@ -354,6 +364,12 @@ _SCHEDULE_HELP = (
     ("batch_episodes", int, "with --student lstm: whole episodes per batch of the fit"),
     ("final_epochs", int, "passes over all the data in the final fit, after the last round"),
     ("halve_every", int, "the final fit halves its learning rate every this many epochs"),
+    (
+        "history",
+        int,
+        "with --student mlp: the observations the network reads side by side, the newest "
+        "last (as perch-gym train --history)",
+    ),
 )
 
 
@@ -546,7 +562,12 @@ class DaggerRun:
         self.seeds = SEED_BASE + 100_000 * args.seed
         self.rng = np.random.default_rng(self.seeds)
         self.algorithm = STUDENTS[config.student][0]
-        self._memory: Any = None  # the recurrent learner's state in the episode it flies
+        self._memory: Any = None  # the learner's memory (LSTM state or stack) in the episode it flies
+        self.history = ObservationHistory(config.history, OBS_SIZE) if config.history > 1 else None
+        if self.history is not None:  # the network's input: the stacked observations
+            from stable_baselines3.common.vec_env import VecFrameStack
+
+            self.venv = VecFrameStack(self.venv, config.history)
 
     def start(self, dataset_episodes: list[dict[str, Any]] | None) -> None:
         """Round 0: the pipeline's own episodes (flown now, or a dataset's), which fix the normalisation."""
@@ -559,7 +580,7 @@ class DaggerRun:
         self.observations = np.concatenate([e["observations"] for e in episodes])
         self.labels = np.concatenate([e["labels"] for e in episodes])
         self.lengths = [len(e["labels"]) for e in episodes]
-        self.normalisation = _round_zero_normalisation(self.venv, self.observations, self.hyperparams)
+        self.normalisation = _round_zero_normalisation(self.venv, self.inputs(), self.hyperparams)
         kwargs = algorithm_kwargs(self.algorithm, self.hyperparams, self.venv.action_space.shape[0])
         policy = self.hyperparams.get("policy", "MlpPolicy")
         model_class = algorithm_class(self.algorithm)
@@ -575,7 +596,11 @@ class DaggerRun:
 
         self.normalisation = Normalisation.load(self.out / "model.vecnormalize.npz").wrap(self.venv)
         self.model = load_model(
-            self.out / "model.zip", self.algorithm, env=self.normalisation, hyperparams=self.hyperparams
+            self.out / "model.zip",
+            self.algorithm,
+            env=self.normalisation,
+            hyperparams=self.hyperparams,
+            history=self.config.history,
         )
         with np.load(
             self.out / "data.npz"
@@ -613,9 +638,30 @@ class DaggerRun:
     def learner(self, obs: np.ndarray, first: bool) -> np.ndarray:
         """The network's deterministic action for one raw observation (``first``: an episode's first)."""
         start = np.array([first])
+        if self.history is not None:
+            stacked, self._memory = self.history.stack(obs[None, :], self._memory, start)
+            action, _ = self.model.predict(self.normalisation.normalize_obs(stacked), None, start, True)
+            return action[0]
         normalised = self.normalisation.normalize_obs(obs[None, :])
         action, self._memory = self.model.predict(normalised, self._memory, start, deterministic=True)
         return action[0]
+
+    def inputs(self) -> np.ndarray:
+        """What the network reads for every labelled state: the observation, or its stack in its episode.
+
+        The stack as the policy builds it in flight (:class:`ObservationHistory`): the
+        last ``history`` observations of the episode, oldest first, zeros before its first.
+        """
+        if self.history is None:
+            return self.observations
+        steps, parts, start = self.history.steps, [], 0
+        for length in self.lengths:
+            episode = self.observations[start : start + length]
+            padded = np.concatenate([np.zeros((steps - 1, OBS_SIZE), np.float32), episode])
+            windows = np.lib.stride_tricks.sliding_window_view(padded, (steps, OBS_SIZE))
+            parts.append(windows.reshape(length, steps * OBS_SIZE))
+            start += length
+        return np.concatenate(parts).astype(np.float32)
 
     def fit(self, epochs: int, learning_rate: float | None = None, seed: int = 0) -> float:
         """Fit the network to every labelled state so far; return the last epoch's mean loss."""
@@ -641,7 +687,7 @@ class DaggerRun:
         return fit_actor(
             self.model,
             self.normalisation.normalize_obs,
-            self.observations,
+            self.inputs(),
             self.labels,
             epochs,
             config.batch_size,
@@ -736,6 +782,7 @@ class DaggerRun:
             "env_kwargs": args.env_kwargs,
             "algorithm": "dagger",
             "sb3_class": self.algorithm,
+            "history": self.config.history,
             "method": _method(config, args.dataset),
             "imitation": asdict(config),
             "hyperparameters": self.hyperparams,
