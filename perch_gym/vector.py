@@ -180,6 +180,9 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             raise ValueError("render_mode is not supported by PerchVectorEnv; render a single PerchEnv")
         self.num_envs = int(num_envs)
         self.num_threads = num_threads or 1
+        # The compiled loop over the vehicles: serial on one thread, numba's parallel loop on more
+        # (``perch-gym perf`` also times the parallel loop on one thread, the code before the serial one).
+        self.loop = "serial" if self.num_threads == 1 else "parallel"
         if inclines_deg is None:
             self.envs = [PerchEnv(**kwargs) for _ in range(self.num_envs)]
         elif len(inclines_deg) != self.num_envs or "incline_deg" in kwargs:
@@ -357,7 +360,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
         self._configs["wind"][vehicle] = np.asarray(wind_world, dtype=np.float64)
 
     def _compiled_step(self) -> None:
-        if self.num_threads == 1:
+        if self.loop == "serial":
             step_all = _step_all_serial
         else:
             numba.set_num_threads(self.num_threads)

@@ -102,6 +102,8 @@ def test_perf_runs_and_reports_ratios(tmp_path):
     assert set(result["batched_steps_per_s"]["1"]) == {"1", "4", "16", "64"}
     assert all(rate > 0 for rates in result["batched_steps_per_s"].values() for rate in rates.values())
     assert result["ppo_8_envs_steps_per_s"]["batched"] > 0 and result["ppo_8_envs_steps_per_s"]["dummy"] > 0
+    loops = result["batched_loop_one_thread"]
+    assert set(loops) == {"16", "64"} and all(r["serial"] > 0 and r["parallel"] > 0 for r in loops.values())
     assert "PerchVectorEnv" in (tmp_path / "perf.md").read_text()
 
 

@@ -176,11 +176,14 @@ def _vector_throughput(envs: Any, num_envs: int, n_steps: int) -> float:
     return rate
 
 
-def batched_rate(num_envs: int, num_threads: int, n_steps: int, repeats: int) -> float:
+def batched_rate(
+    num_envs: int, num_threads: int, n_steps: int, repeats: int, loop: str | None = None
+) -> float:
     """Total env steps/s of :class:`perch_gym.vector.PerchVectorEnv` in 2 s episodes (resets included).
 
     The same hover actions and the same 2 s restarts as the single env's
-    figures, so that both are timed in free flight.
+    figures, so that both are timed in free flight. ``loop``: the compiled
+    loop to time (default: the env's own choice for ``num_threads``).
     """
     from perch_gym.vector import PerchVectorEnv
 
@@ -191,6 +194,7 @@ def batched_rate(num_envs: int, num_threads: int, n_steps: int, repeats: int) ->
         action_type="rates",
         max_episode_seconds=2.0,
     )
+    envs.loop = loop or envs.loop
     envs.reset(seed=0)
     actions = np.tile(_HOVER_ACTIONS["rates"], (num_envs, 1))
     steps = max(n_steps // num_envs, 2 * _RESTART_STEPS)  # at least two episodes per vehicle
@@ -199,6 +203,21 @@ def batched_rate(num_envs: int, num_threads: int, n_steps: int, repeats: int) ->
     rate = num_envs * _timed_steps(lambda: envs.step(actions), steps, repeats)
     envs.close()
     return rate
+
+
+def loop_rates(n_steps: int, repeats: int, sizes: tuple[int, ...] = (16, 64)) -> dict[str, dict[str, float]]:
+    """One thread: the serial loop against numba's parallel loop, alternated twice, per batch size.
+
+    ``{num_envs: {"serial", "parallel", "serial_over_parallel"}}`` (the best rate of each).
+    """
+    rates: dict[str, dict[str, float]] = {}
+    for n in sizes:
+        serial = parallel = 0.0
+        for _ in range(2):  # alternated, so a change in the machine's speed hits both
+            parallel = max(parallel, batched_rate(n, 1, n_steps, repeats, loop="parallel"))
+            serial = max(serial, batched_rate(n, 1, n_steps, repeats, loop="serial"))
+        rates[str(n)] = {"serial": serial, "parallel": parallel, "serial_over_parallel": serial / parallel}
+    return rates
 
 
 def batched_rates(n_steps: int, repeats: int, tick: Any = None) -> dict[str, dict[str, float]]:
@@ -272,6 +291,7 @@ def run(n_steps: int = 5000, repeats: int = 3, progress: Any = None) -> dict[str
     results["sb3_subproc_2_workers_steps_per_s"] = sb3_subproc_rate(2, vector_steps)
     tick()
     results["batched_steps_per_s"] = batched_rates(4 * n_steps, repeats, tick)
+    results["batched_loop_one_thread"] = loop_rates(4 * n_steps, repeats)
     results["ppo_8_envs_steps_per_s"] = ppo_rates(8, timesteps=max(2048, 4 * n_steps))
     tick()
     return results
@@ -329,6 +349,13 @@ def perf_table(results: dict[str, Any]) -> str:
         ]
         table += "\nPerchVectorEnv (one compiled call per step, total env steps/s)\n\n"
         table += markdown_table(headers, batched)
+    loops = results.get("batched_loop_one_thread")
+    if loops:
+        rows = [[n, r["serial"], r["parallel"], r["serial_over_parallel"]] for n, r in loops.items()]
+        table += "\nPerchVectorEnv on one thread: the serial loop against numba's parallel loop\n\n"
+        table += markdown_table(
+            ["vehicles N", "serial, steps/s", "parallel, steps/s", "serial / parallel"], rows
+        )
     ppo = results.get("ppo_8_envs_steps_per_s")
     if ppo:
         rows = [
