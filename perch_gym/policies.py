@@ -57,6 +57,17 @@ class LoadedPolicy:
             self.obs_mean, self.obs_var = self.normalisation.obs_mean, self.normalisation.obs_var
         steps = history_of(card)
         self.history = ObservationHistory(steps, perch_spaces()[0].shape[0]) if steps > 1 else None
+        self.residual = (card or {}).get("residual")  # {"base": "module:factory", "scale": s}, or None
+
+    def for_env(self, env: Any) -> Any:
+        """The policy to fly ``env`` with: a residual one with its base built for ``env``, else itself."""
+        if self.residual is None:
+            return self
+        from perch_gym.residual import ResidualPolicy, base_factory
+
+        return ResidualPolicy(
+            base_factory(self.residual["base"])(env), _Correction(self), self.residual["scale"]
+        )
 
     def initial_state(self, num_vehicles: int) -> tuple[np.ndarray, ...] | None:
         """The state of ``num_vehicles`` vehicles at their episodes' start; None without memory."""
@@ -121,6 +132,10 @@ class LoadedPolicy:
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
         """SB3's ``predict`` on raw env observations (one or a batch); ``state`` is its memory, if any."""
+        if self.residual is not None:
+            raise ValueError(
+                "this is a residual policy: its base is built per env; fly policy.for_env(env) instead"
+            )
         if self.history is not None:
             stacked, state = self.history.stack(observation, state, episode_start)
             actions, _ = self.model.predict(self.normalise(stacked), None, episode_start, deterministic)
@@ -128,6 +143,18 @@ class LoadedPolicy:
         return self.model.predict(
             self.normalise(np.asarray(observation)), state, episode_start, deterministic
         )
+
+
+class _Correction:
+    """A residual policy's correction network behind SB3's ``predict`` (its normalisation applied)."""
+
+    def __init__(self, policy: LoadedPolicy) -> None:
+        self.policy = policy
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """The correction for :func:`perch_gym.residual.residual_input` values."""
+        model, normalised = self.policy.model, self.policy.normalise(np.asarray(observation))
+        return model.predict(normalised, state, episode_start, deterministic)
 
 
 def policy_files(name_or_path: str | Path) -> Path:
@@ -147,7 +174,7 @@ def load_policy(
     device: str = "cpu",
     algorithm: str | None = None,
     allow_pickle: bool = False,
-    history: int | None = None,
+    card: dict[str, Any] | None = None,
 ) -> LoadedPolicy:
     """Load a shipped policy by name, or an SB3 zip by path, with its normalisation and card.
 
@@ -160,8 +187,8 @@ def load_policy(
         name_or_path: a shipped policy's name or the path of an SB3 zip.
         device: torch device.
         algorithm: the algorithm the caller expects, if any.
-        history: observations the model reads side by side, where no card beside it says
-            (a run's model before its card is written); default: the card's, else 1.
+        card: the card to use instead of the file beside the zip (a run's model before its
+            card is written: its history and residual entries say what the model reads).
         allow_pickle: also unpickle: the zip's pickled entries (SB3's own loading) and a
             ``<stem>.vecnormalize.pkl`` where no ``.npz`` lies beside the zip. Loading a
             pickle runs code from it: only for files you made.
@@ -173,20 +200,37 @@ def load_policy(
     """
     path = policy_files(name_or_path)
     card_path = path.with_suffix(".json")
-    card = _read_card(card_path) if card_path.is_file() else None
+    if card is None:
+        card = _read_card(card_path) if card_path.is_file() else None
     expected = algorithm or _algorithm_in_card(card, card_path)
     hyperparams = (card or {}).get("hyperparameters") or {}
-    if history is not None:
-        card = {**(card or {}), "history": history}
     history = history_of(card, card_path)
+    space = input_space(card, card_path)
     model = load_model(
-        path, device=device, hyperparams=hyperparams, allow_pickle=allow_pickle, history=history
+        path,
+        device=device,
+        hyperparams=hyperparams,
+        allow_pickle=allow_pickle,
+        history=history,
+        observation_space=space,
     )
     found = algorithm_in_zip(path)
     if expected is not None and expected != found:
         source = f"its card {card_path}" if algorithm is None else "the caller"
         raise ValueError(f"{path} holds a {found.upper()} model, but {source} says {expected.upper()}")
-    return LoadedPolicy(model, normalisation_of(path, allow_pickle, history), card)
+    return LoadedPolicy(model, normalisation_of(path, allow_pickle, history, space), card)
+
+
+def input_space(card: dict[str, Any] | None, path: Path | None = None) -> Any:
+    """What the card's model reads: the env's observation, its stack (``history``), or a residual's input."""
+    from perch_gym.residual import check_residual, residual_observation_space
+
+    if (card or {}).get("residual") is None:
+        return perch_spaces(history_of(card, path))[0]
+    check_residual(card["residual"], str(path or "the card"))
+    if history_of(card, path) > 1:
+        raise ValueError(f"{path or 'the card'}: a residual policy reads no history")
+    return residual_observation_space()
 
 
 def history_of(card: dict[str, Any] | None, path: Path | None = None) -> int:
@@ -234,13 +278,16 @@ def _check_card_env(path: Path, card: dict[str, Any]) -> None:
         raise ValueError(f"{path}: its action_type must be one of {ACTION_TYPES}, got {action_type!r}")
 
 
-def normalisation_of(path: Path, allow_pickle: bool = False, history: int = 1) -> Normalisation | None:
+def normalisation_of(
+    path: Path, allow_pickle: bool = False, history: int = 1, space: Any = None
+) -> Normalisation | None:
     """The statistics beside the zip: the ``.npz``; SB3's ``.pkl`` only if allowed; None if neither.
 
-    Their size is perch_gym's observation's, times ``history`` for a policy that reads that many.
+    Their size is that of what the model reads: ``space`` (default perch_gym's observation,
+    times ``history`` for a policy that reads that many).
     """
     npz, pkl = stats_path(path), legacy_path(path)
-    size = perch_spaces(history)[0].shape[0]
+    size = (perch_spaces(history)[0] if space is None else space).shape[0]
     if npz.is_file():
         return Normalisation.load(npz).check_size(npz, size)
     if pkl.is_file():

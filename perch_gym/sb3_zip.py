@@ -198,6 +198,7 @@ def safe_objects(
     data: dict[str, Any],
     hyperparams: dict[str, Any] | None = None,
     history: int = 1,
+    observation_space: Any = None,
 ) -> dict[str, Any]:
     """A replacement for every pickled entry of ``data``, so that SB3's ``load`` unpickles none.
 
@@ -208,7 +209,8 @@ def safe_objects(
     from stable_baselines3.common.utils import FloatSchedule
 
     hyperparams = hyperparams or {}
-    observation_space, action_space = perch_spaces(history)
+    own_space, action_space = perch_spaces(history)
+    observation_space = own_space if observation_space is None else observation_space
     objects: dict[str, Any] = {}
     for key, saved in data.items():
         if not (isinstance(saved, dict) and SERIALIZED in saved):
@@ -274,6 +276,7 @@ def load_model(
     hyperparams: dict[str, Any] | None = None,
     allow_pickle: bool = False,
     history: int = 1,
+    observation_space: Any = None,
 ) -> Any:
     """The SB3 model in ``path``, its class read from the zip, nothing in it unpickled.
 
@@ -286,6 +289,8 @@ def load_model(
             ``train_freq`` and action noise that the zip keeps as pickles.
         allow_pickle: let SB3 unpickle the zip's entries (only for files the user made).
         history: observations the model reads side by side (its card's ``history``).
+        observation_space: what the model reads, where it is not perch_gym's observation (a
+            residual policy's correction network: :func:`perch_gym.residual.residual_observation_space`).
 
     Raises:
         ValueError: naming the file: not an SB3 zip, none of :data:`ALGORITHMS`, another algorithm than
@@ -298,7 +303,8 @@ def load_model(
         raise ValueError(f"{path} holds a {algo.upper()} model, not {algorithm.upper()}")
     if is_sbx_zip(data):
         return load_sbx_model(path, algo, env=env, hyperparams=hyperparams)
-    objects = None if allow_pickle else safe_objects(path, algo, data, hyperparams, history)
+    space = observation_space
+    objects = None if allow_pickle else safe_objects(path, algo, data, hyperparams, history, space)
     try:
         return algorithm_class(algo).load(path, env=env, device=device, custom_objects=objects)
     except Exception as error:  # SB3 and torch raise many kinds for a file they cannot use

@@ -60,6 +60,18 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         "1: the current one); recorded on the card, and the loaded policy keeps them itself",
     )
     parser.add_argument(
+        "--residual",
+        action="store_true",
+        help="learn a bounded correction to the paper's pipeline instead of a whole policy: the network "
+        "reads the observation and the pipeline's action, the vehicle flies their sum (see --residual-scale)",
+    )
+    parser.add_argument(
+        "--residual-scale",
+        type=float,
+        default=0.2,
+        help="with --residual: the largest change of each action component, in (0, 1]",
+    )
+    parser.add_argument(
         "--threads",
         default=None,
         help="threads for the learner (torch, JAX) and the compiled step: N for both, or LEARNER,STEP "

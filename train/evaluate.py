@@ -38,8 +38,9 @@ def evaluate(
     # SB3's recurrent protocol: a recurrent policy's memory travels in `state` and is
     # cleared where a vehicle's episode starts (a feed-forward policy returns None).
     state, starts = None, np.ones(n, dtype=bool)
+    act = _per_vehicle(policy, envs) if getattr(policy, "residual", None) else policy.predict
     while np.any(counted < quota):
-        actions, state = policy.predict(obs, state, starts, deterministic=True)
+        actions, state = act(obs, state, starts, deterministic=True)
         obs, _, terminated, truncated, info = envs.step(actions)
         starts = terminated | truncated
         steps += 1
@@ -67,6 +68,18 @@ def evaluate(
         "hover_power_w": hover,
     }
 
+
+def _per_vehicle(policy: Any, envs: Any) -> Any:
+    """``predict`` for a residual policy: each vehicle's own base, built for its env, one by one."""
+    bound = [policy.for_env(env) for env in envs.envs]
+
+    def predict(obs, state=None, episode_start=None, deterministic=True):
+        rows = [
+            p.predict(o, None, np.array([s]), deterministic)[0] for p, o, s in zip(bound, obs, episode_start)
+        ]
+        return np.asarray(rows, dtype=np.float32), None
+
+    return predict
 
 
 def evaluation_env_spec(

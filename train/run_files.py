@@ -127,7 +127,7 @@ def write_card(
     from perch_gym.policies import load_policy
     from perch_gym.train.evaluate import evaluate
 
-    policy = load_policy(out / "model.zip", algorithm=algorithm, history=card.get("history", 1))
+    policy = load_policy(out / "model.zip", algorithm=algorithm, card=card)
     result = evaluate(
         policy, args.env, args.final_episodes, seed=args.seed + CARD_SEED_OFFSET, **args.env_kwargs
     )

@@ -45,6 +45,8 @@ RUN_KEYS = (
     "eval_episodes",
     "final_episodes",
     "history",
+    "residual",
+    "residual_scale",
 )
 # Learners whose models load with a stacked observation (--history > 1).
 HISTORY_ALGORITHMS = ("ppo", "sac", "td3", "tqc")
@@ -74,6 +76,9 @@ def check_arguments(args: argparse.Namespace) -> None:
     check_option("--critic-warmup", args.critic_warmup, 0, 1e12, integer=True)
     check_option("--demo-perched-weight", args.demo_perched_weight, 1e-3, 1.0)
     check_option("--history", args.history, 1, 1000, integer=True)
+    check_option("--residual-scale", args.residual_scale, 1e-3, 1.0)
+    if args.residual:
+        _check_residual_run(args)
     if args.history > 1 and args.algo not in HISTORY_ALGORITHMS:
         raise UsageError(
             f"--history works with --algo {', '.join(HISTORY_ALGORITHMS)} (a recurrent or SBX model "
@@ -84,6 +89,20 @@ def check_arguments(args: argparse.Namespace) -> None:
         parse_env_kwargs(args.env_kwargs)
     if args.curriculum is not None and not str(args.curriculum).strip():
         raise UsageError("--curriculum must be a YAML schedule, 'default' or 'none', got an empty value")
+
+
+def _check_residual_run(args: argparse.Namespace) -> None:
+    """--residual corrects the pipeline: refuse the options that would start it anywhere else."""
+    if args.algo != "ppo":  # its correction starts at zero through PPO's action head
+        raise UsageError(f"--residual works with --algo ppo, got --algo {args.algo}")
+    for option, value in (
+        ("--history", args.history > 1),
+        ("--init-from", args.init_from),
+        ("--demonstrations", args.demonstrations),
+        ("--curriculum", args.curriculum not in (None, "none")),
+    ):
+        if value:
+            raise UsageError(f"{option} does not go with --residual (the pipeline starts every episode)")
 
 
 def restore_settings(args: argparse.Namespace) -> tuple[dict[str, Any], float, Path | None]:
@@ -155,7 +174,7 @@ def _fresh_settings(args: argparse.Namespace) -> dict[str, Any]:
         args.env_kwargs = {**default_env_kwargs(args.env), **parse_env_kwargs(args.env_kwargs)}
     check_env(args.env, args.env_kwargs)
     args.hyperparams_file = str(args.hyperparams or HYPERPARAMS_DIR / f"{args.algo}.yml")
-    if args.curriculum is None:
+    if args.curriculum is None and not args.residual:
         args.curriculum = default_curriculum(args.algo, args.env)
     elif args.curriculum == "none":
         args.curriculum = None

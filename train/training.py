@@ -172,14 +172,16 @@ def _make_envs(args: argparse.Namespace) -> tuple[Any, Any]:
     from perch_gym.sb3 import make_perch_vec_env
 
     step_threads = args.thread_counts.step
-    venv = VecMonitor(
-        make_perch_vec_env(args.env, args.n_envs, args.seed, num_threads=step_threads, **args.env_kwargs)
+    venv = make_perch_vec_env(args.env, args.n_envs, args.seed, num_threads=step_threads, **args.env_kwargs)
+    eval_venv = make_perch_vec_env(
+        args.env, min(args.n_envs, 8), args.seed + 10_000, num_threads=step_threads, **args.env_kwargs
     )
-    eval_venv = VecMonitor(
-        make_perch_vec_env(
-            args.env, min(args.n_envs, 8), args.seed + 10_000, num_threads=step_threads, **args.env_kwargs
-        )
-    )
+    if getattr(args, "residual", False):  # a base policy per vehicle; the learner corrects it
+        from perch_gym.train.residual_env import PIPELINE, ResidualVecEnv
+
+        venv = ResidualVecEnv(venv, PIPELINE, args.residual_scale)
+        eval_venv = ResidualVecEnv(eval_venv, PIPELINE, args.residual_scale)
+    venv, eval_venv = VecMonitor(venv), VecMonitor(eval_venv)
     history = history_steps(args)
     if history > 1:  # the last observations side by side, normalised together (VecNormalize wraps this)
         from stable_baselines3.common.vec_env import VecFrameStack
@@ -256,6 +258,10 @@ def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str
     kwargs = algorithm_kwargs(args.algo, hyperparams, venv.action_space.shape[0])
     algo_cls = algorithm_class(args.algo)
     model = algo_cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", **kwargs)
+    if getattr(args, "residual", False):
+        from perch_gym.train.residual_env import start_at_zero
+
+        start_at_zero(model)
     if init:
         model.set_parameters(str(init["zip"]), exact_match=True, device="cpu")  # reads weights only
         _restart_action_noise(model, kwargs.get("policy_kwargs", {}))
@@ -389,11 +395,21 @@ def _finish(args, hyperparams, model, wall, curriculum, staging, init, demonstra
         "seed": args.seed,
         "threads": args.thread_counts.card(),
         "history": history_steps(args),
+        "residual": _residual_card(args),
         "curriculum": _curriculum_card(args, curriculum, staging),
         "init_from": init["card"] if init else None,
         "demonstrations": _demonstrations_card(args, demonstration_loss),
     }
     return write_card(Path(args.out), card, args, args.algo, _card_markdown)
+
+
+def _residual_card(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The card's ``residual`` entry: the base and the scale (None for a whole policy)."""
+    if not getattr(args, "residual", False):
+        return None
+    from perch_gym.train.residual_env import PIPELINE
+
+    return {"base": PIPELINE, "scale": float(args.residual_scale)}
 
 
 def _curriculum_card(args: argparse.Namespace, curriculum: Any, staging: Any) -> dict[str, Any] | None:

@@ -29,10 +29,10 @@ from perch_gym.baselines.benchmark.episodes import (
     EpisodeTask,
     env_kwargs,
     flight_result,
-    import_factory,
     is_factory_source,
     one_thread,
     perch_deadline,
+    policy_factory,
     run_task,
     shared_policy,
 )
@@ -106,8 +106,9 @@ class _Pilots:
 
     def __init__(self, source: str, vec: Any) -> None:
         self.shared = None if is_factory_source(source) else shared_policy(source)
-        if self.shared is None:
-            factory = import_factory(source)
+        if self.shared is None or self.shared.policy.residual is not None:  # one policy per vehicle
+            factory = policy_factory(source)
+            self.shared = None
             self.each = [factory(env) for env in vec.envs]  # built before the reset, as per episode
         elif is_recurrent(self.shared):  # each vehicle its own memory, as each episode alone
             self.shared = VehicleMemory(self.shared, vec.num_envs)

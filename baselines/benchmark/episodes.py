@@ -160,14 +160,16 @@ def policy_factory(source: str):
     """A function env -> policy for a task's ``source`` (factories build one policy per env).
 
     A loaded policy is shared by every env; a recurrent one gets a fresh memory
-    per env (:class:`perch_gym.memory.VehicleMemory`), as a scripted policy is built
-    afresh.
+    per env (:class:`perch_gym.memory.VehicleMemory`), and a residual one its own
+    base, as a scripted policy is built afresh.
     """
     if is_factory_source(source):
         return import_factory(source)
     from perch_gym.memory import VehicleMemory, is_recurrent
 
     loaded = shared_policy(source)
+    if loaded.policy.residual is not None:  # its base (the pipeline) is built for each env
+        return loaded.policy.for_env
     if is_recurrent(loaded):
         return lambda env: VehicleMemory(loaded)
     return lambda env: loaded
