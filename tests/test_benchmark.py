@@ -472,10 +472,16 @@ def test_a_mission_is_flown_when_the_perch_is_held_to_the_end_and_never_lost():
     assert flown["success"] and flown["mission_energy_j"] == pytest.approx(550.0)
     assert flown["failed_energy_j"] is None
     assert metrics.held_perch_index(np.arange(12) * 0.5, np.array(PERCHED, bool), 1.0) == 8
-    # Held for 0.5 s at rows 6..7, then lost at row 8 and back: the env says perched at the end,
-    # the mission fails (its energy apart).
+    # Held for 0.5 s at rows 6..7, then off at row 8 only (0.5 s, up to the next row on): a blink,
+    # not a loss. Off at rows 8 and 9 (1.0 s): the env says perched at the end, but the mission
+    # failed (its energy apart).
     trace = hand_trace()
     trace.perched[8] = False
+    blink = metrics.mission_metrics(trace, perch_tilt_deg=10.0, hold_s=0.5)
+    assert (
+        blink["success"] and metrics.longest_time_off(np.arange(12) * 0.5, np.array(trace.perched), 7) == 0.5
+    )
+    trace.perched[9] = False
     lost = metrics.mission_metrics(trace, perch_tilt_deg=10.0, hold_s=0.5)
     assert not lost["success"] and lost["mission_energy_j"] is None
     assert lost["failed_energy_j"] == pytest.approx(550.0)

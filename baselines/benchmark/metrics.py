@@ -21,6 +21,9 @@ from perch_gym.envs.observation import OBS_SLICES
 TILT_START_DEG = 5.0  # body +z this far from its start direction = the tilt has begun
 ENERGY_AFTER_PERCH_S = 2.0  # energy is counted from the start to this long after perching
 HOLD_WINDOW_S = 2.0  # the holding power is the mean over the episode's last this-many perched seconds
+# A mission's perch is lost when the vehicle is off it this long after it was held: the pipeline's
+# throttle search blinks off for single 10 ms steps as it lowers the thrust, which is no loss.
+LOST_PERCH_S = 0.5
 
 
 def body_z_in_plane(obs: np.ndarray) -> np.ndarray:
@@ -187,20 +190,37 @@ def held_perch_index(time_s: np.ndarray, perched: np.ndarray, hold_s: float) -> 
     return None
 
 
+def longest_time_off(time_s: np.ndarray, perched: np.ndarray, start: int) -> float:
+    """From row ``start`` on, the longest stretch off the perch, s (its first row off to the next row on)."""
+    time_s, perched = np.asarray(time_s, dtype=float), np.asarray(perched, dtype=bool)
+    longest, off_since = 0.0, None
+    for row in range(start, len(perched)):
+        if not perched[row] and off_since is None:
+            off_since = time_s[row]
+        elif perched[row] and off_since is not None:
+            longest, off_since = max(longest, time_s[row] - off_since), None
+    if off_since is not None:
+        longest = max(longest, time_s[-1] - off_since)
+    return float(longest)
+
+
 def mission_metrics(trace: Trace, perch_tilt_deg: float, hold_s: float) -> dict[str, Any]:
     """A mission episode's metrics: the nominal ones, and whether the mission was flown.
 
     The mission is to perch and stay perched to the episode's end (its
     ``T`` seconds): ``success`` is the env's verdict at the end (perched and
-    still) with the perch never lost once held for ``hold_s``, so a bounce at
-    touchdown counts, a slip later does not. ``mission_energy_j`` is the
-    energy from the start to the end of a flown mission; a failed one's
-    energy (to its end, a crash's or T) is ``failed_energy_j`` instead.
+    still) with the perch not lost once held for ``hold_s``: off it no longer
+    than :data:`LOST_PERCH_S` at a time, so a bounce at touchdown or a blink
+    while the throttle steps down counts, a slip off the board does not.
+    ``mission_energy_j`` is the energy from the start to the end of a flown
+    mission; a failed one's energy (to its end, a crash's or T) is
+    ``failed_energy_j`` instead.
     """
     result = episode_metrics(trace, perch_tilt_deg)
     a = trace.arrays()
     held = held_perch_index(a["time_s"], a["perched"], hold_s)
-    flown = result["success"] and held is not None and bool(a["perched"][held:].all())
+    kept = held is not None and longest_time_off(a["time_s"], a["perched"], held) <= LOST_PERCH_S + 1e-9
+    flown = result["success"] and kept
     energy = float(a["energy_j"][-1])
     result["success"] = flown
     result["mission_energy_j"] = energy if flown else None
