@@ -94,6 +94,7 @@ nav:
           - 2026-12-18 The fan's jet and PX4's loops: experiments/2026-12-18-fan-jet-gust.md
           - 2026-12-18 The generalist fine-tuned, and an LSTM: experiments/2026-12-18-generalist-fine-tuning-and-lstm.md
           - 2026-12-22 Threads, PPO's time and CrossQ: experiments/2026-12-22-training-speed-and-off-policy.md
+          - 2026-12-22 An LSTM generalist, the flip taught high, a residual: experiments/2026-12-22-memory-ground-residual.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md
