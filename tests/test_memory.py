@@ -198,3 +198,15 @@ def test_history_is_refused_where_the_model_cannot_stack(tmp_path):
         with pytest.raises(UsageError, match=match):
             train(args)
     assert not any(tmp_path.iterdir())  # refused before anything was written
+
+
+def test_a_history_run_resumes_from_its_checkpoint(history_run, tmp_path):
+    import shutil
+
+    from perch_gym.train.cli import build_parser, train
+
+    _, out = history_run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    card = train(build_parser().parse_args(["--out", str(copy), "--resume", "--timesteps", "2048"]))
+    assert card["timesteps"] == 2048 and card["history"] == 3

@@ -110,7 +110,16 @@ def test_train_residual_writes_a_card_that_loads_and_refuses_what_does_not_fit(t
     from perch_gym.validation import UsageError
 
     common = ["--env", WALL, "--env-kwargs", json.dumps(KWARGS), "--n-envs", "2"]
-    small = common + ["--timesteps", "256", "--final-episodes", "1", "--eval-episodes", "1"]
+    small = common + [
+        "--timesteps",
+        "256",
+        "--final-episodes",
+        "1",
+        "--eval-episodes",
+        "1",
+        "--checkpoint-every",
+        "128",
+    ]
     hyperparams = tmp_path / "ppo_residual.yml"
     hyperparams.write_text(
         "perch_gym/PerchWall-v0: {n_envs: 2, policy: MlpPolicy, normalize: true, n_steps: 128, "
@@ -122,6 +131,9 @@ def test_train_residual_writes_a_card_that_loads_and_refuses_what_does_not_fit(t
     card = train(args)
     assert card["residual"] == {"base": PIPELINE, "scale": 0.2} and card["curriculum"] is None
     assert load_policy(tmp_path / "run" / "model.zip").residual["scale"] == 0.2
+    # Resumed with a later goal, it goes on from its checkpoint (the 36-value input read back).
+    resumed = build_parser().parse_args(["--out", str(tmp_path / "run"), "--resume", "--timesteps", "512"])
+    assert train(resumed)["timesteps"] == 512
     for extra, match in ((["--algo", "sac"], "--algo ppo"), (["--curriculum", "default"], "--curriculum")):
         bad = build_parser().parse_args(["--residual", *extra, "--out", str(tmp_path / "bad"), *common])
         with pytest.raises(UsageError, match=match):

@@ -248,7 +248,14 @@ def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str
     if checkpoint is not None:
         from perch_gym.train.replay_files import load_replay_buffer
 
-        model = load_model(checkpoint / "model.zip", args.algo, env=venv, hyperparams=hyperparams)
+        model = load_model(
+            checkpoint / "model.zip",
+            args.algo,
+            env=venv,
+            hyperparams=hyperparams,
+            history=history_steps(args),
+            observation_space=venv.observation_space,  # a stacked or residual input, as the run's env gives
+        )
         load_replay_buffer(checkpoint.parent.parent, model.num_timesteps, model)
         return model
     if args.algo in SBX_ALGORITHMS:
