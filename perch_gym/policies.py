@@ -15,6 +15,7 @@ card is JSON. SB3's pickled ``<stem>.vecnormalize.pkl`` is read only with
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 from typing import Any
@@ -63,10 +64,10 @@ class LoadedPolicy:
         """The policy to fly ``env`` with: a residual one with its base built for ``env``, else itself."""
         if self.residual is None:
             return self
-        from perch_gym.residual import ResidualPolicy, base_factory
+        from perch_gym.residual import ResidualPolicy
 
         return ResidualPolicy(
-            base_factory(self.residual["base"])(env), _Correction(self), self.residual["scale"]
+            import_factory(self.residual["base"])(env), _Correction(self), self.residual["scale"]
         )
 
     def initial_state(self, num_vehicles: int) -> tuple[np.ndarray, ...] | None:
@@ -143,6 +144,12 @@ class LoadedPolicy:
         return self.model.predict(
             self.normalise(np.asarray(observation)), state, episode_start, deterministic
         )
+
+
+def import_factory(source: str) -> Any:
+    """The callable ``env -> policy`` named by ``module:factory`` (ImportError/AttributeError if absent)."""
+    module, _, name = source.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 class _Correction:

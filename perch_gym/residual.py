@@ -19,13 +19,15 @@ env (the pipeline plans for that vehicle and board).
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 import numpy as np
 
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE
 
+# The paper's pipeline as a ``module:factory``: the base a residual policy corrects, and the
+# benchmark's scripted policy.
+PIPELINE = "perch_gym.baselines.scripted:ScriptedPerchPolicy"
 ACTION_SIZE = 4
 RESIDUAL_INPUT_SIZE = OBS_SIZE + ACTION_SIZE
 
@@ -69,12 +71,6 @@ def check_residual(spec: Any, where: str) -> dict[str, Any]:
     return {"base": base, "scale": float(scale)}
 
 
-def base_factory(source: str) -> Any:
-    """The callable ``env -> policy`` named by ``module:factory`` (ImportError/AttributeError if absent)."""
-    module, _, name = source.partition(":")
-    return getattr(importlib.import_module(module), name)
-
-
 class ResidualPolicy:
     """One env's residual policy: its own base (built for the env) and the shared correction network.
 
@@ -105,7 +101,7 @@ class ResidualPolicy:
 __all__ = [
     "RESIDUAL_INPUT_SIZE",
     "ResidualPolicy",
-    "base_factory",
+    "PIPELINE",
     "check_residual",
     "residual_action",
     "residual_input",

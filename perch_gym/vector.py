@@ -36,7 +36,7 @@ from gymnasium.vector.utils import batch_space
 from perch_gym import control, kernel
 from perch_gym._jit import COMPILED, jit, jit_parallel, mujoco_handles, prange, records
 from perch_gym.envs import task
-from perch_gym.envs.info import INFO_KEYS, verdict
+from perch_gym.envs.info import verdict
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE, fill_observation
 from perch_gym.envs.perch import PerchEnv
 from perch_gym.envs.task import REWARD_TERMS
@@ -426,7 +426,6 @@ class PerchVectorEnv(gym.vector.VectorEnv):
             "is_success": success,
             "impact_speed_m_s": np.where(error, 0.0, outs[:, kernel.OUT_IMPACT]),
         }
-        assert tuple(info) == INFO_KEYS  # the single env's keys, in its order
         for k, name in enumerate(REWARD_TERMS):
             info[f"reward_{name}"] = self._terms[:, k].copy()
         return {**info, **{f"_{key}": self._all_valid for key in info}}

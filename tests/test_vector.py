@@ -84,6 +84,19 @@ def test_one_thread_and_two_step_the_same_episodes():
         assert te_a.tolist() == te_b.tolist() and tr_a.tolist() == tr_b.tolist(), f"step {step}"
 
 
+def test_both_envs_report_the_info_contracts_keys_in_its_order():
+    from perch_gym.envs.info import INFO_KEYS
+
+    expected = [*INFO_KEYS, *(f"reward_{name}" for name in REWARD_TERMS)]
+    env = gym.make(CEILING)
+    assert list(env.reset(seed=0)[1]) == expected
+    assert list(env.step(np.zeros(4, dtype=np.float32))[4]) == expected
+    vec = PerchVectorEnv(num_envs=2)
+    vec.reset(seed=0)
+    info = vec.step(np.zeros((2, 4), dtype=np.float32))[4]
+    assert [k for k in info if not k.startswith("_") and not k.startswith("final")] == expected
+
+
 def test_vector_api_and_spaces():
     vec = make_vec(n=4, action_type="attitude")
     assert isinstance(vec.unwrapped, PerchVectorEnv) and isinstance(vec, gym.vector.VectorEnv)

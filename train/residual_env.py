@@ -16,10 +16,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from perch_gym.residual import base_factory, residual_action, residual_input, residual_observation_space
-
-# The paper's pipeline, the base a residual policy corrects unless told otherwise.
-PIPELINE = "perch_gym.baselines.scripted:ScriptedPerchPolicy"
+from perch_gym.policies import import_factory
+from perch_gym.residual import PIPELINE, residual_action, residual_input, residual_observation_space
 
 
 class ResidualVecEnv(VecEnvWrapper):
@@ -34,7 +32,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def __init__(self, venv: Any, base: str, scale: float) -> None:
         super().__init__(venv, observation_space=residual_observation_space())
-        make = base_factory(base)
+        make = import_factory(base)
         self.bases = [make(env) for env in venv.vector_env.envs]
         self.scale = float(scale)
         self._base_actions = np.zeros((venv.num_envs, 4), dtype=np.float32)

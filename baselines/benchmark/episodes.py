@@ -12,7 +12,6 @@ the wall-clock fields (``compute_ms_per_step``).
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,9 +22,11 @@ import numpy as np
 
 from perch_gym.baselines.benchmark import gust
 from perch_gym.baselines.benchmark.metrics import Trace, decimated_path, episode_metrics, mission_metrics
+from perch_gym.policies import import_factory
+from perch_gym.residual import PIPELINE
 
 SCRIPTED = "scripted"
-SCRIPTED_SOURCE = "perch_gym.baselines.scripted:ScriptedPerchPolicy"
+SCRIPTED_SOURCE = PIPELINE
 CONDITIONS = ("nominal", "gust")
 HOVER_REFERENCE = "hover"  # the pseudo-policy of the hovering gust reference
 VIDEO_SIZE = (320, 240)  # px: small, the MP4s ship with every run
@@ -139,12 +140,6 @@ def _padded_state(state: Any, rows: int) -> tuple[np.ndarray, ...] | None:
 def is_factory_source(source: str) -> bool:
     """``module:factory`` rather than a file path."""
     return ":" in source and not source.endswith(".zip") and not Path(source).exists()
-
-
-def import_factory(source: str):
-    """The callable named by ``module:factory`` (ImportError/AttributeError if it is not there)."""
-    module, _, name = source.partition(":")
-    return getattr(importlib.import_module(module), name)
 
 
 def shared_policy(source: str) -> BlockPredictor:

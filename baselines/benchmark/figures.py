@@ -30,15 +30,21 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def success_power_figure(results: dict[str, Any], out: Path) -> Path:
-    """Grouped bars per incline, policies side by side: nominal success (Wilson 95% CI), perched power."""
+def _success_panels(results: dict[str, Any], condition: str, label: str) -> tuple:
+    """Two panels over the inclines, policies side by side, with ``condition``'s success on top.
+
+    The top panel's bars are the success rate with its Wilson 95% CI. Returns the
+    figure, the bottom panel, each policy's ``(name, cells by incline, bar offsets)``
+    and the bar width, for the caller's own bottom bars.
+    """
     plt = _pyplot()
-    records = [r for r in results["records"] if r["condition"] == "nominal"]
+    records = [r for r in results["records"] if r["condition"] == condition]
     policies = list(dict.fromkeys(r["policy"] for r in records))
     inclines = results["config"]["inclines"]
     x = np.arange(len(inclines))
     width = 0.8 / max(1, len(policies))
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    groups = []
     for k, policy in enumerate(policies):
         rows = {r["incline_deg"]: r for r in records if r["policy"] == policy}
         cells = [rows[float(a)] for a in inclines]
@@ -46,17 +52,26 @@ def success_power_figure(results: dict[str, Any], out: Path) -> Path:
         ci = np.array([c["success_ci95"] for c in cells])
         offset = x + (k - (len(policies) - 1) / 2) * width
         top.bar(offset, rate, width, yerr=[rate - ci[:, 0], ci[:, 1] - rate], capsize=3, label=policy)
+        groups.append((policy, cells, offset))
+    top.set_ylabel(label)
+    top.set_ylim(0, 1.05)
+    top.legend(fontsize=8)
+    bottom.set_xticks(x, [f"{a:g}" for a in inclines])
+    bottom.set_xlabel("incline (deg)")
+    return fig, bottom, groups, width
+
+
+def success_power_figure(results: dict[str, Any], out: Path) -> Path:
+    """Grouped bars per incline, policies side by side: nominal success (Wilson 95% CI), perched power."""
+    fig, bottom, groups, width = _success_panels(results, "nominal", "success rate")
+    for policy, cells, offset in groups:
         power = [c["metrics"]["perched_power_w"]["mean"] for c in cells]
         bottom.bar(offset, [np.nan if p is None else p for p in power], width, label=policy)
+    records = [r for r in results["records"] if r["condition"] == "nominal"]
     hover = [r["metrics"]["hover_power_w"]["mean"] for r in records if r["metrics"]["hover_power_w"]["mean"]]
     if hover:
         bottom.axhline(float(np.mean(hover)), color="k", linestyle="--", linewidth=1, label="free-air hover")
-    top.set_ylabel("success rate")
-    top.set_ylim(0, 1.05)
-    top.legend(fontsize=8)
     bottom.set_ylabel("holding power (W)")
-    bottom.set_xticks(x, [f"{a:g}" for a in inclines])
-    bottom.set_xlabel("incline (deg)")
     bottom.legend(fontsize=8)
     return _save(fig, out / "success_power.png")
 
@@ -131,20 +146,9 @@ def gust_figure(results: dict[str, Any], episodes: list[dict], out: Path) -> Pat
 
 def mission_figure(results: dict[str, Any], out: Path) -> Path:
     """Grouped bars per incline: missions flown (Wilson 95% CI), the flown ones' energy (bootstrap CI)."""
-    plt = _pyplot()
-    records = [r for r in results["records"] if r["condition"] == "mission"]
-    policies = list(dict.fromkeys(r["policy"] for r in records))
-    inclines = results["config"]["inclines"]
-    x = np.arange(len(inclines))
-    width = 0.8 / max(1, len(policies))
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for k, policy in enumerate(policies):
-        rows = {r["incline_deg"]: r for r in records if r["policy"] == policy}
-        cells = [rows[float(a)] for a in inclines]
-        rate = np.array([c["success_rate"] for c in cells])
-        ci = np.array([c["success_ci95"] for c in cells])
-        offset = x + (k - (len(policies) - 1) / 2) * width
-        top.bar(offset, rate, width, yerr=[rate - ci[:, 0], ci[:, 1] - rate], capsize=3, label=policy)
+    seconds = results["config"]["mission_seconds"]
+    fig, bottom, groups, width = _success_panels(results, "mission", f"missions flown ({seconds:g} s)")
+    for policy, cells, offset in groups:
         energy = [c["metrics"]["mission_energy_j"] for c in cells]
         mean = np.array([np.nan if e["mean"] is None else e["mean"] / 1000.0 for e in energy])
         spread = np.array([[0.0, 0.0] if e["ci95"] is None else e["ci95"] for e in energy]) / 1000.0
@@ -153,13 +157,7 @@ def mission_figure(results: dict[str, Any], out: Path) -> Path:
             np.where(np.isnan(mean), 0.0, spread[:, 1] - mean),
         ]
         bottom.bar(offset, mean, width, yerr=np.clip(errors, 0.0, None), capsize=3, label=policy)
-    seconds = results["config"]["mission_seconds"]
-    top.set_ylabel(f"missions flown ({seconds:g} s)")
-    top.set_ylim(0, 1.05)
-    top.legend(fontsize=8)
     bottom.set_ylabel("mission energy (kJ)")
-    bottom.set_xticks(x, [f"{a:g}" for a in inclines])
-    bottom.set_xlabel("incline (deg)")
     return _save(fig, out / "mission.png")
 
 

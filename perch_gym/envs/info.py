@@ -29,11 +29,13 @@ def verdict(perched: Any, crashed: Any, physics_error: Any, perched_time: Any, h
 
     A diverged step reports nothing perched and no perched time; success is
     perched without a break for ``hold_seconds``, not crashed, not diverged.
+    Plain operators, not NumPy calls: the single env runs this every step on
+    scalars, where ``x ^ True`` is ``not x`` as it is for a bool array.
     """
-    ok = np.logical_not(physics_error)
-    perched_time = np.where(ok, perched_time, 0.0)
-    success = np.logical_not(crashed) & ok & (perched_time >= hold_seconds - 1e-9)
-    return np.logical_and(perched, ok), perched_time, success
+    ok = physics_error ^ True
+    perched_time = perched_time * ok
+    success = (crashed ^ True) & ok & (perched_time >= hold_seconds - 1e-9)
+    return perched & ok, perched_time, success
 
 
 def step_info(
@@ -71,7 +73,6 @@ def step_info(
         "is_success": bool(success),
         "impact_speed_m_s": 0.0 if physics_error else float(impact_speed_m_s),
     }
-    assert tuple(info) == INFO_KEYS  # the batched env's keys, in its order
     for name, value in terms.items():
         info[f"reward_{name}"] = float(value)
     return info
