@@ -257,6 +257,41 @@ def test_curriculum_promotes_on_the_training_success_rate(tmp_path):
     assert rows[0].startswith("timesteps,wall_clock_s,stage") and len(rows) == 3
 
 
+def test_review_keeps_the_last_vehicles_on_passed_stages_and_promotes_on_the_others(tmp_path):
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.logger import Logger
+
+    from perch_gym.sb3 import make_perch_vec_env
+    from perch_gym.train.curriculum import Curriculum, CurriculumCallback
+
+    venv = make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=4, seed=0, num_threads=1)
+    model = sb3.PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    stages = ({"start_distance": 0.4}, {"start_distance": 0.6}, {"start_distance": 0.8})
+    with pytest.raises(ValueError, match="review"):
+        Curriculum(stages, review=0.95)
+    callback = CurriculumCallback(
+        Curriculum(stages, promote_at=0.5, window=2, review=0.5), tmp_path / "c.csv", clock=lambda: 0.0
+    )
+    callback.init_callback(model)
+    callback.on_training_start(locals(), globals())
+    distances = lambda: [c.start_distance for c in venv.get_attr("config")]  # noqa: E731
+    assert distances() == [0.4] * 4  # nothing passed yet: every vehicle on the first stage
+
+    def finish(successes):  # one episode ends on each vehicle
+        callback.update_locals({"dones": np.ones(4, bool), "infos": [{"is_success": s} for s in successes]})
+        callback.on_step()
+
+    finish([False, False, True, True])  # the window's last two succeed
+    assert callback.stage == 1 and distances() == [0.6, 0.6, 0.4, 0.4]
+    # Only the two vehicles on stage 1 count: the reviewers' successes do not promote.
+    finish([False, False, True, True])
+    finish([False, False, True, True])
+    assert callback.stage == 1
+    finish([True, True, False, False])
+    assert callback.stage == 2 and distances() == [0.8, 0.8, 0.6, 0.4]  # the latest passed stage first
+
+
 def test_configure_start_is_checked_and_leaves_a_bad_request_undone():
     env = gym.make("perch_gym/PerchCeiling-v0").unwrapped
     with pytest.raises(ValueError, match="start_distance"):

@@ -49,6 +49,10 @@ class Curriculum:
             current stage's start on a separate batched env (seeds apart from
             training and the evaluation env). Noise that breaks a perch for an
             instant fails a training episode that the policy itself would hold.
+        review: the share of training vehicles, in [0, 0.9], that keep flying
+            the stages already passed (the last vehicles, the latest passed
+            stage first), so that a promotion does not make the policy forget
+            what it has learned; 0 moves every vehicle on.
 
     """
 
@@ -58,6 +62,7 @@ class Curriculum:
     promote_on: str = "training"
     eval_episodes: int = 20
     eval_every: int = 100_000
+    review: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.stages:
@@ -72,6 +77,7 @@ class Curriculum:
             raise ValueError(f"promote_on must be one of {PROMOTE_ON}, got {self.promote_on!r}")
         check_number("eval_episodes", self.eval_episodes, 1, 1000)
         check_number("eval_every", self.eval_every, 1, 10**9)
+        check_number("review", self.review, 0.0, 0.9)
 
     @classmethod
     def from_dict(cls, block: dict[str, Any]) -> Curriculum:
@@ -86,6 +92,7 @@ class Curriculum:
             promote_on=str(block.get("promote_on", cls.promote_on)),
             eval_episodes=int(block.get("eval_episodes", cls.eval_episodes)),
             eval_every=int(block.get("eval_every", cls.eval_every)),
+            review=float(block.get("review", cls.review)),
         )
 
 
@@ -131,6 +138,7 @@ class CurriculumCallback(BaseCallback):
         self._eval_seed = int(eval_seed)
         self._history = int(history)  # a policy that reads the last few observations (--history)
         self._last_evaluated = -1
+        self._on_stage: set[int] = set()  # the vehicles flying the current stage
         self.rows: list[list[Any]] = [list(row) for row in rows or []]  # a resumed run's rows
 
     @property
@@ -138,16 +146,28 @@ class CurriculumCallback(BaseCallback):
         """Whether training has reached the last stage (the target task)."""
         return self.stage == len(self.curriculum.stages) - 1
 
-    def _stage_start(self) -> dict[str, Any]:
-        """The current stage's start, keys a stage leaves out carried over from the stages before."""
+    def _stage_start(self, index: int | None = None) -> dict[str, Any]:
+        """Stage ``index``'s start (the current one's by default), keys it leaves out carried over."""
+        index = self.stage if index is None else index
         stage: dict[str, Any] = {}
-        for earlier in self.curriculum.stages[: self.stage + 1]:
+        for earlier in self.curriculum.stages[: index + 1]:
             stage.update(earlier)
         return stage
 
+    def review_stages(self, num_envs: int) -> list[int]:
+        """The stage each training vehicle flies: the current one, or a passed one for review."""
+        reviewing = round(self.curriculum.review * num_envs) if self.stage > 0 else 0
+        flying = [self.stage] * (num_envs - reviewing)
+        return flying + [self.stage - 1 - (j % self.stage) for j in range(reviewing)]
+
     def _apply(self, success_rate: float) -> None:
         stage = self._stage_start()
-        self.training_env.env_method("configure_start", **stage)
+        env = self.training_env
+        stages = self.review_stages(env.num_envs)
+        for index in sorted(set(stages)):
+            vehicles = [i for i, s in enumerate(stages) if s == index]
+            env.env_method("configure_start", indices=vehicles, **self._stage_start(index))
+        self._on_stage = {i for i, s in enumerate(stages) if s == self.stage}
         self.rows.append(
             [self.num_timesteps, round(self._clock(), 1), self.stage]
             + [stage.get(key) for key in STAGE_KEYS]
@@ -177,6 +197,8 @@ class CurriculumCallback(BaseCallback):
         """Success over the last ``window`` finished training episodes, once the window is full."""
         infos = self.locals["infos"]
         for i in np.flatnonzero(self.locals["dones"]):
+            if i not in self._on_stage:  # a vehicle reviewing a passed stage
+                continue
             self._results.append(float(infos[i].get("is_success", False)))
         if len(self._results) < self.curriculum.window:
             return None
