@@ -1,6 +1,8 @@
 # SAC in SBX (Stable-Baselines in JAX) for the perching envs, in rl-zoo3's hyperparameter format:
 # the settings of sac.yml with 16 batched vehicles and 2 gradient steps after each vector step
-# (16 transitions), one update per 8 env steps.
+# (16 transitions), one update per 8 env steps. The entropy coefficient starts at 0.01 and the
+# entropy aims at -8 nats for the 4 actions (SB3's "auto" starts at 1.0 and aims at -4): with the
+# "auto" settings the policy stays too random to hold the pads at the ceiling (docs: Training).
 perch_gym/PerchCeiling-v0: &perch
   n_envs: 16
   n_timesteps: !!float 3e6
@@ -14,6 +16,8 @@ perch_gym/PerchCeiling-v0: &perch
   gradient_steps: 2
   gamma: 0.99
   tau: 0.005
+  ent_coef: 'auto_0.01'
+  target_entropy: -8.0
   policy_kwargs: "dict(net_arch=[256, 256])"
 
 perch_gym/PerchWall-v0:
