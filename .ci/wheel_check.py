@@ -20,7 +20,8 @@ import perch_gym.baselines.scripted.perch_planner
 import perch_gym.baselines.scripted.perch_problem
 import perch_gym.tools.calibration
 import perch_gym.train
-from perch_gym.baselines.benchmark.episodes import run_nominal
+from perch_gym.baselines.benchmark.flights import nominal_episode
+from perch_gym.baselines.benchmark.tasks import SCRIPTED_SOURCE
 
 site = pathlib.Path(perch_gym.__file__).resolve().parent
 for module in (
@@ -55,8 +56,7 @@ for env_id in perch_gym.ENV_IDS:
     print(f"{env_id}: made and stepped from {site}")
 
 # The scripted pipeline perches from the installed package.
-env = gym.make("perch_gym/PerchCeiling-v0", max_episode_seconds=8.0)
-trace = run_nominal(env, perch_gym.baselines.scripted.ScriptedPerchPolicy(env), seed=0)
+trace, _, _ = nominal_episode(SCRIPTED_SOURCE, 0, 0.0, max_episode_seconds=8.0)
 info = trace.final_info
 if not info["is_success"]:
     sys.exit("the scripted pipeline did not perch on the ceiling from the installed package")

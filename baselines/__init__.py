@@ -4,6 +4,7 @@
   (MINCO trajectory, perching MPC on OSQP, throttle control) as a policy,
   :class:`~perch_gym.baselines.scripted.ScriptedPerchPolicy`.
 - :mod:`perch_gym.baselines.benchmark`: flying policies through seeded
-  episodes and reporting on them: ``perch-gym benchmark``, ``reproduce``,
-  ``plan`` and ``dataset``.
+  episodes and reporting on them: ``perch-gym benchmark`` and ``reproduce``.
+- :mod:`perch_gym.baselines.dataset`: the pipeline's episodes as a Minari
+  dataset (``perch-gym dataset``).
 """

@@ -16,7 +16,7 @@ from perch_gym.envs.task import TaskConfig
 __version__ = "0.1.0"
 
 _ENTRY = "perch_gym.envs.perch:make_perch_env"
-_VECTOR_ENTRY = "perch_gym.vector:PerchVectorEnv"
+_VECTOR_ENTRY = "perch_gym.envs.vector:PerchVectorEnv"
 
 ENV_IDS = {
     "perch_gym/PerchCeiling-v0": {"incline_deg": 0.0},
@@ -39,7 +39,7 @@ def __getattr__(name: str):
 
         return PerchEnv
     if name == "PerchVectorEnv":
-        from perch_gym.vector import PerchVectorEnv
+        from perch_gym.envs.vector import PerchVectorEnv
 
         return PerchVectorEnv
     raise AttributeError(f"module 'perch_gym' has no attribute {name!r}")

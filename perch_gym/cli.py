@@ -32,7 +32,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user 
 
 from perch_gym.cli_checks import HelpFormatter, check_file, check_out, check_seed  # noqa: E402  (after MUJOCO_GL)
 from perch_gym.envs.rendering import RenderingUnavailable  # noqa: E402
-from perch_gym.validation import UsageError, check_option  # noqa: E402
+from perch_gym.util.validation import UsageError, check_option  # noqa: E402
 
 
 def _progress(total: int, desc: str):
@@ -81,7 +81,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
     check_option("--plan-repeats", args.plan_repeats, 1, 10_000, integer=True)
     with _progress(perf.PROGRESS_TICKS, "perf") as bar:
         results = perf.run(n_steps=args.steps, repeats=args.repeats, progress=bar)
-    from perch_gym.baselines.benchmark.planning_report import mpc_timings, planning_timings
+    from perch_gym.baselines.scripted.planning_report import mpc_timings, planning_timings
 
     results["planning_ms"] = planning_timings(repeats=args.plan_repeats)
     results["mpc_ms"] = mpc_timings()
@@ -98,7 +98,7 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plot MINCO plans for the paper's three example planes."""
-    from perch_gym.baselines.benchmark.planning_report import write_case_plots
+    from perch_gym.baselines.scripted.planning_report import write_case_plots
 
     for path in write_case_plots(Path(args.out)):
         print(f"wrote {path}")
@@ -189,7 +189,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_dataset(args: argparse.Namespace) -> int:
     """Fly the scripted pipeline into a Minari dataset (exit 2 on a bad argument)."""
-    from perch_gym.baselines.benchmark.dataset import main as dataset_main
+    from perch_gym.baselines.dataset import main as dataset_main
 
     return dataset_main(args)
 
@@ -208,7 +208,7 @@ def cmd_curves(args: argparse.Namespace) -> int:
 
 def cmd_convert_normalisation(args: argparse.Namespace) -> int:
     """Write ``<stem>.vecnormalize.npz`` beside each ``.vecnormalize.pkl`` (unpickling them)."""
-    from perch_gym.normalisation import convert_pickle
+    from perch_gym.sb3.normalisation import convert_pickle
 
     for pkl in args.files:
         check_file("convert-normalisation", pkl)
@@ -255,13 +255,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_evaluation_commands(sub) -> None:
     """benchmark, reproduce, dataset: flying the policies and recording what happened."""
-    benchmark = _command(sub,
-        "benchmark", help="scripted and SB3 policies at every incline, nominal and under the gust"
+    benchmark = _command(
+        sub, "benchmark", help="scripted and SB3 policies at every incline, nominal and under the gust"
     )
     _add_benchmark_arguments(benchmark)
     benchmark.set_defaults(func=cmd_benchmark)
 
-    reproduce = _command(sub,
+    reproduce = _command(
+        sub,
         "reproduce",
         help="the paper's experiments (Figs. 5, 6, 8, 9, 11 and its numbers) with the scripted pipeline",
     )
@@ -271,7 +272,7 @@ def _add_evaluation_commands(sub) -> None:
     reproduce.set_defaults(func=cmd_reproduce)
 
     dataset = _command(sub, "dataset", help="the scripted pipeline's perches as a Minari dataset")
-    from perch_gym.baselines.benchmark.dataset import add_arguments as add_dataset_arguments
+    from perch_gym.baselines.dataset import add_arguments as add_dataset_arguments
 
     add_dataset_arguments(dataset)
     dataset.set_defaults(func=cmd_dataset)
@@ -307,8 +308,10 @@ def _add_tool_commands(sub) -> None:
     plan.add_argument("--out", default="out/plan", help="folder for the plans' plots")
     plan.set_defaults(func=cmd_plan)
 
-    calibrate = _command(sub,
-        "calibrate", help="fit ESC curve, guard gap/a0, no-load loss, pad friction to perching measurements"
+    calibrate = _command(
+        sub,
+        "calibrate",
+        help="fit ESC curve, guard gap/a0, no-load loss, pad friction to perching measurements",
     )
     calibrate.add_argument(
         "--data",
@@ -328,19 +331,27 @@ def _add_tool_commands(sub) -> None:
     calibrate.add_argument("--out", default="out/calibrate", help="folder for calibration.json/.md/.png")
     calibrate.set_defaults(func=cmd_calibrate)
 
-    design = _command(sub,
-        "design", help="the guard-gap design study: power saved and clearance left, per gap and incline"
+    design = _command(
+        sub, "design", help="the guard-gap design study: power saved and clearance left, per gap and incline"
     )
     design.add_argument(
-        "--gaps-mm", type=float, nargs="+", default=None,
+        "--gaps-mm",
+        type=float,
+        nargs="+",
+        default=None,
         help="guard gaps h_g, mm, in [5, 50] (default: 6 to 25 mm, the calibrated 10.9 among them)",
     )
     design.add_argument(
-        "--inclines", type=float, nargs="+", default=None,
+        "--inclines",
+        type=float,
+        nargs="+",
+        default=None,
         help="inclines, deg, in [0, 180] (default: 0 45 90 135 180)",
     )
     design.add_argument(
-        "--touch-speed", type=float, default=None,
+        "--touch-speed",
+        type=float,
+        default=None,
         help="normal speed of the touch test, m/s, in [0.1, 3] (default: 1.5, the env's crash limit)",
     )
     design.add_argument("--out", default="out/design", help="folder for design.json/.md/.png")
@@ -370,7 +381,8 @@ def _add_training_commands(sub) -> None:
     curves.add_argument("--out", default="out/curves", help="folder for curves.png")
     curves.set_defaults(func=cmd_curves)
 
-    convert = _command(sub,
+    convert = _command(
+        sub,
         "convert-normalisation",
         help="SB3 .vecnormalize.pkl files you made -> the .vecnormalize.npz perch_gym reads (unpickles them)",
     )
@@ -386,7 +398,7 @@ EXIT_USAGE = 2  # as argparse exits on a bad argument
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``perch-gym`` console script.
 
-    A value refused before the work starts (:class:`~perch_gym.validation.UsageError`)
+    A value refused before the work starts (:class:`~perch_gym.util.validation.UsageError`)
     prints its message and exits with status 2, without a traceback; ``--out`` is
     checked for every subcommand before its work starts.
     """

@@ -1,6 +1,6 @@
 """What every subcommand's command line shares: help that shows the defaults, and value checks.
 
-Each check raises :class:`~perch_gym.validation.UsageError`, which ``perch-gym``
+Each check raises :class:`~perch_gym.util.validation.UsageError`, which ``perch-gym``
 prints as one line (the option and what it accepts) with exit status 2.
 """
 
@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from perch_gym.validation import UsageError, check_option
+from perch_gym.util.validation import UsageError, check_option
 
 MAX_SEED = 2**31 - 1
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from perch_gym.validation import check_real
+from perch_gym.util.validation import check_real
 
 GRAVITY = 9.81  # m/s^2, world -z
 AIR_DENSITY = 1.225  # kg/m^3, ISA sea level

@@ -6,9 +6,9 @@ benchmark and users evaluate every policy alike. A shipped policy is named by
 its file stem under ``perch_gym/train/policies`` (``ppo_PerchCeiling-v0``);
 anything else is a path to an SB3 ``.zip``. Beside the zip, a
 ``<stem>.vecnormalize.npz`` holds the observation statistics the policy was
-trained with (:mod:`perch_gym.normalisation`) and a ``<stem>.json`` card its
+trained with (:mod:`perch_gym.sb3.normalisation`) and a ``<stem>.json`` card its
 provenance. Nothing in these files is run: the zip is read by
-:func:`perch_gym.sb3_zip.load_model`, the statistics are plain arrays, the
+:func:`perch_gym.sb3.sb3_zip.load_model`, the statistics are plain arrays, the
 card is JSON. SB3's pickled ``<stem>.vecnormalize.pkl`` is read only with
 ``allow_pickle=True``, for the user's own files.
 """
@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.normalisation import Normalisation, legacy_path, load_pickle, stats_path
 from perch_gym.params import package_folder
-from perch_gym.sb3_zip import ALGORITHMS, algorithm_in_zip, load_model, perch_spaces
+from perch_gym.sb3.normalisation import Normalisation, legacy_path, load_pickle, stats_path
+from perch_gym.sb3.sb3_zip import ALGORITHMS, algorithm_in_zip, load_model, perch_spaces
 
 POLICY_DIR = package_folder("train", "policies")
 
@@ -42,14 +42,14 @@ class LoadedPolicy:
     another action type than its card's does not perch.
 
     A policy trained on the last few observations (its card's ``history``,
-    ``perch-gym train --history``) keeps them itself (:class:`perch_gym.memory.ObservationHistory`):
+    ``perch-gym train --history``) keeps them itself (:class:`perch_gym.sb3.memory.ObservationHistory`):
     it reads the env's own observation and returns the stack as its state, as
     a recurrent policy returns its LSTM's.
 
     """
 
     def __init__(self, model: Any, normalisation: Normalisation | None, card: dict[str, Any] | None) -> None:
-        from perch_gym.memory import ObservationHistory
+        from perch_gym.sb3.memory import ObservationHistory
 
         self.model, self.card = model, card
         self.normalisation = normalisation if normalisation is not None and normalisation.norm_obs else None
@@ -64,7 +64,7 @@ class LoadedPolicy:
         """The policy to fly ``env`` with: a residual one with its base built for ``env``, else itself."""
         if self.residual is None:
             return self
-        from perch_gym.residual import ResidualPolicy
+        from perch_gym.sb3.residual import ResidualPolicy
 
         return ResidualPolicy(
             import_factory(self.residual["base"])(env), _Correction(self), self.residual["scale"]
@@ -72,7 +72,7 @@ class LoadedPolicy:
 
     def initial_state(self, num_vehicles: int) -> tuple[np.ndarray, ...] | None:
         """The state of ``num_vehicles`` vehicles at their episodes' start; None without memory."""
-        from perch_gym.memory import lstm_zeros
+        from perch_gym.sb3.memory import lstm_zeros
 
         if self.history is not None:
             return self.history.initial_state(num_vehicles)
@@ -115,7 +115,7 @@ class LoadedPolicy:
         return gym.make(env_id, **kwargs)
 
     def make_vector_env(self, num_envs: int, env_id: str | None = None, **overrides: Any) -> Any:
-        """:class:`perch_gym.vector.PerchVectorEnv` of ``num_envs`` vehicles on the card's env."""
+        """:class:`perch_gym.envs.vector.PerchVectorEnv` of ``num_envs`` vehicles on the card's env."""
         import gymnasium as gym
 
         env_id, kwargs = self.env_spec(env_id, **overrides)
@@ -159,7 +159,7 @@ class _Correction:
         self.policy = policy
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        """The correction for :func:`perch_gym.residual.residual_input` values."""
+        """The correction for :func:`perch_gym.sb3.residual.residual_input` values."""
         model, normalised = self.policy.model, self.policy.normalise(np.asarray(observation))
         return model.predict(normalised, state, episode_start, deterministic)
 
@@ -230,7 +230,7 @@ def load_policy(
 
 def input_space(card: dict[str, Any] | None, path: Path | None = None) -> Any:
     """What the card's model reads: the env's observation, its stack (``history``), or a residual's input."""
-    from perch_gym.residual import check_residual, residual_observation_space
+    from perch_gym.sb3.residual import check_residual, residual_observation_space
 
     if (card or {}).get("residual") is None:
         return perch_spaces(history_of(card, path))[0]

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from perch_gym.control import ACTION_MOTORS
-from perch_gym.frames import plane_quaternion
 from perch_gym.physics import rotor
 from perch_gym.sim import QuadSim
+from perch_gym.sim.frames import plane_quaternion
 
 # The registered ids as docs/environments.md lists them, typed once for every test;
 # tests/test_env.py checks that perch_gym.ENV_IDS registers exactly these.

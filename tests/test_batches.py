@@ -9,9 +9,11 @@ import pytest
 
 from perch_gym.baselines.benchmark import BenchmarkConfig, run_benchmark
 from perch_gym.baselines.benchmark import runner as benchmark
-from perch_gym.baselines.benchmark.batches import PROFILE_PARTS, group_batches, new_profile, run_batch
-from perch_gym.baselines.benchmark.episodes import EpisodeTask, run_task
+from perch_gym.baselines.benchmark.batches import group_batches, run_batch, run_task
+from perch_gym.baselines.benchmark.records import PROFILE_PARTS, new_profile
+from perch_gym.baselines.benchmark.tasks import EpisodeTask
 from perch_gym.policies import policy_files
+from tests.oracles import alone
 
 HOLD_START = "tests.test_benchmark:HoldStart"  # a per-vehicle policy (module:factory)
 PPO = "ppo_PerchCeiling-v0"  # attitude actions, one batched predict per step
@@ -44,12 +46,13 @@ def without_wall_time(result: dict) -> dict:
 
 
 def fly_both(tasks: list[EpisodeTask]) -> dict[str, float]:
-    """Per-episode results against one batch's, bit for bit; return the batch's profile."""
+    """One batch's results against each episode flown on its own gym env, bit for bit; the batch's profile."""
     profile = new_profile()
     batched = {task: result for task, result, error in run_batch(tasks, profile)}
     assert set(batched) == set(tasks)
     for task in tasks:
-        assert without_wall_time(batched[task]) == without_wall_time(run_task(task)), f"episode {task.index}"
+        assert without_wall_time(batched[task]) == without_wall_time(alone(task)), f"episode {task.index}"
+        assert without_wall_time(run_task(task)) == without_wall_time(batched[task])  # a batch of one
     return profile
 
 
@@ -69,13 +72,13 @@ def test_the_gust_tests_batched_equal_the_per_episode_tests():
 
 
 def test_an_sb3_batch_is_one_predict_per_step_and_keeps_the_per_episode_results(monkeypatch):
-    from perch_gym.baselines.benchmark import episodes
+    from perch_gym.baselines.benchmark import pilots
 
     ppo = (PPO, str(policy_files(PPO)), "attitude")
     tasks = cell(*ppo, 90.0, "nominal", 3, episode_seconds=0.5)
     tasks += cell(*ppo, 0.0, "nominal", 2, episode_seconds=0.5)
     assert len(group_batches(tasks)) == 1  # a shared policy flies its inclines together
-    policy = episodes.policy_factory(tasks[0].source)(None)
+    policy = pilots.policy_factory(tasks[0].source)(None)
     shapes = []
     predict = policy.predict
     monkeypatch.setattr(policy, "predict", lambda obs, *a: shapes.append(np.shape(obs)) or predict(obs, *a))
@@ -86,7 +89,7 @@ def test_an_sb3_batch_is_one_predict_per_step_and_keeps_the_per_episode_results(
     monkeypatch.setattr(policy, "predict", predict)
     # Blocks of PREDICT_ROWS rows in both paths: the batch's actions are the single env's, bit for bit.
     for task in tasks:
-        assert without_wall_time(batched[task]) == without_wall_time(run_task(task)), f"episode {task.index}"
+        assert without_wall_time(batched[task]) == without_wall_time(alone(task)), f"episode {task.index}"
 
 
 def test_batches_are_the_cells_split_over_the_workers_and_a_video_alone():

@@ -11,10 +11,11 @@ import pytest
 
 from perch_gym.baselines.benchmark import BenchmarkConfig, aggregate, metrics, run_benchmark
 from perch_gym.baselines.benchmark import runner as benchmark
-from perch_gym.baselines.benchmark.episodes import EpisodeTask, run_task
+from perch_gym.baselines.benchmark.batches import run_task
 from perch_gym.baselines.benchmark.report import SCHEMA_PATH
+from perch_gym.baselines.benchmark.tasks import EpisodeTask
+from perch_gym.control.hover import HoverController
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.hover import HoverController
 
 HOLD_START = "tests.test_benchmark:HoldStart"  # module:factory, importable in worker processes
 PPO = "ppo_PerchCeiling-v0"

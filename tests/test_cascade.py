@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from perch_gym import control
-from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
-from perch_gym.frames import up_in_plane_from
+from perch_gym.control.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
 from perch_gym.params import GRAVITY
+from perch_gym.sim.frames import up_in_plane_from
 
 UP = up_in_plane_from(0.0, 1.0)  # ceiling: world up is plane +z
 

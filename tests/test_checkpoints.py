@@ -15,7 +15,7 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
-from perch_gym.normalisation import Normalisation  # noqa: E402
+from perch_gym.sb3.normalisation import Normalisation  # noqa: E402
 from perch_gym.train import cli as train_cli  # noqa: E402
 from perch_gym.train.checkpoints import checkpoints, latest_checkpoint, write_checkpoint  # noqa: E402
 from perch_gym.train.cli import build_parser, load_hyperparams, train  # noqa: E402

@@ -13,7 +13,7 @@ pytest.importorskip("h5py")
 
 import perch_gym  # noqa: E402, F401
 from perch_gym import cli  # noqa: E402
-from perch_gym.baselines.benchmark import dataset as maker  # noqa: E402
+from perch_gym.baselines import dataset as maker  # noqa: E402
 
 INCLINES = (60.0, 120.0)
 EPISODE_SECONDS = 1.0  # the flip or the trajectory's start: 100 steps at 100 Hz

@@ -69,13 +69,13 @@ def test_outputs_hold_the_records(tmp_path, ceiling_points):
     assert not list(tmp_path.glob(".*"))  # no temporary file left behind
 
 
-@pytest.mark.parametrize(
-    "option, value", [("--gaps-mm", "4"), ("--inclines", "190"), ("--touch-speed", "0")]
-)
+@pytest.mark.parametrize("option, value", [("--gaps-mm", "4"), ("--inclines", "190"), ("--touch-speed", "0")])
 def test_the_cli_refuses_a_bad_option_before_any_work(tmp_path, option, value):
     result = subprocess.run(
         [sys.executable, "-m", "perch_gym", "design", option, value, "--out", str(tmp_path / "d")],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert result.returncode == 2 and option in result.stderr
     assert not (tmp_path / "d").exists()

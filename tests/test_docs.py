@@ -203,6 +203,8 @@ def test_sphinx_roles_become_inline_code_on_the_site() -> None:
     spec = importlib.util.spec_from_file_location("package_dir", ROOT / "docs" / "_griffe" / "package_dir.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    text = "See :func:`perch_gym.policies.load_policy`, :class:`~perch_gym.memory.VehicleMemory`, :data:`X`."
+    text = (
+        "See :func:`perch_gym.policies.load_policy`, :class:`~perch_gym.sb3.memory.VehicleMemory`, :data:`X`."
+    )
     assert module.plain_roles(text) == "See `perch_gym.policies.load_policy`, `VehicleMemory`, `X`."
     assert "SphinxRolesExtension" in (ROOT / "mkdocs.yml").read_text()

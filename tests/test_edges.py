@@ -11,8 +11,8 @@ import gymnasium as gym
 import pytest
 
 import perch_gym  # noqa: F401
-from perch_gym.atomic_files import save_figure_atomic, write_csv_atomic, write_json_atomic
 from perch_gym.envs.perch import PerchEnv
+from perch_gym.util.atomic_files import save_figure_atomic, write_csv_atomic, write_json_atomic
 
 
 @pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o002, 0o664), (0o077, 0o600)])

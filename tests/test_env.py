@@ -21,11 +21,11 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import perch_gym
 from perch_gym.control import ACTION_TYPES
+from perch_gym.control.hover import HoverController
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
 from perch_gym.envs.task import REWARD_TERMS, TaskConfig
-from perch_gym.frames import plane_rotation
-from perch_gym.hover import HoverController
 from perch_gym.params import RandomizationRanges, nominal_mass_kg
+from perch_gym.sim.frames import plane_rotation
 from tests.helpers import ANY_INCLINE, CEILING, FIXED_INCLINE_IDS, GROUND
 
 ENV_IDS = list(perch_gym.ENV_IDS)

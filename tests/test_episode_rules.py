@@ -143,9 +143,7 @@ def test_gentle_perch_is_no_crash(make_noiseless):
 @pytest.mark.parametrize("randomize", [False, True])
 @pytest.mark.parametrize(("start_distance", "noise"), [(0.55, 1.0), (1.0, 10.0), (2.5, 10.0)])
 def test_start_and_board_above_the_floor_at_every_incline(start_distance, noise, randomize):
-    env = gym.make(
-        ANY_INCLINE, start_distance=start_distance, randomize=randomize, reset_noise_scale=noise
-    )
+    env = gym.make(ANY_INCLINE, start_distance=start_distance, randomize=randomize, reset_noise_scale=noise)
     sim = env.unwrapped.sim
     board = sim.board_geom_id
     # The corners of the board's surface: the collision box's face toward the free side (plane -z).
@@ -331,7 +329,7 @@ import glob, warnings
 glob.glob = lambda pattern: []  # as on a platform whose library name we do not know
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
-    import perch_gym._jit as j
+    import perch_gym.util.jit as j
 import gymnasium as gym, numpy as np, perch_gym
 assert not j.COMPILED
 assert [str(w.message) for w in caught if "interpreted" in str(w.message)], caught

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from perch_gym.frames import plane_quaternion, plane_rotation
+from perch_gym.sim.frames import plane_quaternion, plane_rotation
 
 CASES = [(0.0, 0.0), (45.0, 30.0), (90.0, -60.0), (135.0, 10.0), (180.0, 0.0)]
 

@@ -8,16 +8,17 @@ import pytest
 
 import perch_gym  # noqa: F401
 from perch_gym.baselines.benchmark import gust
+from perch_gym.baselines.benchmark.flights import hover_gust_episode
+from perch_gym.baselines.benchmark.pilots import act
+from perch_gym.control.px4_hover import PX4HoverController
 from perch_gym.params import TurbulenceParams
-from perch_gym.px4_hover import PX4HoverController
 from tests.helpers import CEILING
 
 TURBULENT = dataclasses.replace(TurbulenceParams(), intensity=0.25, length_m=3.0)
 
 
 def hover(turbulence, seed=0, seconds=5.0):
-    env = gym.make(CEILING, max_episode_seconds=seconds + 1.0)
-    return gust.hover_gust_test(env, seed, seconds=seconds, turbulence=turbulence)
+    return hover_gust_episode(seed, seconds, turbulence=turbulence)  # over the ceiling
 
 
 def test_the_gust_wind_is_the_mean_along_plane_x_with_the_requested_turbulence():
@@ -57,7 +58,7 @@ def test_the_steady_hover_gust_is_the_uniform_wind_set_once_under_the_px4_loops(
     sim.set_wind(gust.gust_wind(env, gust.GUST_SPEED_M_S))
     window = []
     for _ in range(round(seconds / env.unwrapped.dt)):
-        obs, *_, info = env.step(gust.act(controller, obs, not window)[0])
+        obs, *_, info = env.step(act(controller, obs, not window)[0])
         window.append(info["position"])
     expected = gust.position_rmse_m(np.array(window))
     assert hover(None, seconds=seconds)["rmse_m"] == expected

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import perch_gym  # noqa: F401
+from perch_gym.control.hover import HoverController
 from perch_gym.envs.observation import OBS_SLICES
-from perch_gym.hover import HoverController
 
 
 def controller_for(env, target=(0.0, 0.0, -1.0)):

@@ -16,7 +16,7 @@ from perch_gym.baselines.scripted import ScriptedPerchPolicy  # noqa: E402
 from perch_gym.policies import load_policy  # noqa: E402
 from perch_gym.train.hold_labels import still_on_four_pads  # noqa: E402
 from perch_gym.train.imitation import ImitationConfig, build_parser, fit_actor, fly_episode, imitate  # noqa: E402
-from perch_gym.validation import UsageError  # noqa: E402
+from perch_gym.util.validation import UsageError  # noqa: E402
 
 SHORT = {"max_episode_seconds": 1.0}  # the start of the trajectory phase on the wall
 
@@ -186,7 +186,7 @@ def test_the_lstm_fit_learns_a_label_that_only_memory_can_give():
 
 def test_an_lstm_student_resumes_with_its_episodes_and_saves_a_recurrent_policy(tmp_path):
     pytest.importorskip("sb3_contrib")
-    from perch_gym.memory import is_recurrent
+    from perch_gym.sb3.memory import is_recurrent
 
     card = imitate(small_run(tmp_path, "--student", "lstm", "--rounds", "1", "--first-epochs", "2"))
     out = tmp_path / "run"
@@ -208,7 +208,7 @@ def test_an_lstm_student_resumes_with_its_episodes_and_saves_a_recurrent_policy(
 def test_a_history_student_fits_the_stacks_it_flies_with_and_loads_as_a_history_policy(tmp_path):
     from pathlib import Path
 
-    from perch_gym.memory import ObservationHistory, is_recurrent
+    from perch_gym.sb3.memory import ObservationHistory, is_recurrent
     from perch_gym.train.imitation import DaggerRun, _checked_config, _restore_or_start, load_hyperparams
 
     card = imitate(small_run(tmp_path, "--history", "3", "--rounds", "1", "--first-epochs", "2"))

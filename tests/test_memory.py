@@ -10,12 +10,15 @@ import pytest
 
 sb3_contrib = pytest.importorskip("sb3_contrib")
 
-from perch_gym.baselines.benchmark.episodes import BlockPredictor, EpisodeTask, policy_factory, run_task  # noqa: E402
-from perch_gym.memory import VehicleMemory, initial_state, is_recurrent  # noqa: E402
+from perch_gym.baselines.benchmark.batches import run_task  # noqa: E402
+from perch_gym.baselines.benchmark.pilots import BlockPredictor, policy_factory  # noqa: E402
+from perch_gym.baselines.benchmark.tasks import EpisodeTask  # noqa: E402
 from perch_gym.policies import load_policy  # noqa: E402
-from perch_gym.sb3_zip import algorithm_in_zip  # noqa: E402
+from perch_gym.sb3.memory import VehicleMemory, initial_state, is_recurrent  # noqa: E402
+from perch_gym.sb3.sb3_zip import algorithm_in_zip  # noqa: E402
 from perch_gym.train.evaluate import evaluate  # noqa: E402
 from tests.helpers import CEILING  # noqa: E402
+from tests.oracles import nominal_alone  # noqa: E402
 from tests.test_batches import cell, fly_both  # noqa: E402
 
 HIDDEN = 16
@@ -106,16 +109,14 @@ def test_a_recurrent_policy_flies_in_a_batch_the_per_episode_episodes(recurrent_
     nominal += cell("rppo", source, "attitude", 90.0, "nominal", 2, episode_seconds=1.0)
     fly_both(nominal)
     fly_both(cell("rppo", source, "attitude", 0.0, "gust", 2, episode_seconds=1.0, gust_seconds=0.3))
-    # Each episode's memory is its own: a policy that forgot at every step flies another episode.
+    # Each episode's memory is its own: a policy that forgot at every step flies (alone) another episode.
     task = EpisodeTask("rppo", source, "attitude", 0.0, "nominal", 0, 7, True, 1.0, keep_path=True)
     forgetful = policy_factory(source)(None)
     predict = forgetful.predict
     forgetful.predict = lambda obs, state, start, det: predict(obs, state, np.array([True]), det)
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(
-            "perch_gym.baselines.benchmark.episodes.policy_factory", lambda s: lambda env: forgetful
-        )
-        forgot = run_task(task)
+        patch.setattr("tests.oracles.policy_factory", lambda s: lambda env: forgetful)
+        forgot = nominal_alone(task)
     assert forgot["path"] != run_task(task)["path"]
 
 
@@ -141,8 +142,8 @@ def test_observation_history_stacks_as_sb3s_frame_stack_across_autoresets():
     """What a --history policy stacks for itself is what VecFrameStack fed it in training."""
     from stable_baselines3.common.vec_env import VecFrameStack
 
-    from perch_gym.memory import ObservationHistory
     from perch_gym.sb3 import make_perch_vec_env
+    from perch_gym.sb3.memory import ObservationHistory
 
     venv = make_perch_vec_env(CEILING, n_envs=3, seed=4, max_episode_seconds=0.2)
     stacked_venv = VecFrameStack(make_perch_vec_env(CEILING, n_envs=3, seed=4, max_episode_seconds=0.2), 3)
@@ -188,7 +189,7 @@ def test_a_history_policy_reads_the_raw_env_and_flies_a_batch_as_its_episodes(hi
 
 def test_history_is_refused_where_the_model_cannot_stack(tmp_path):
     from perch_gym.train.cli import build_parser, train
-    from perch_gym.validation import UsageError
+    from perch_gym.util.validation import UsageError
 
     for algo, value, match in (
         ("ppo", "0", "--history must be"),

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from perch_gym.baselines.scripted.perch_problem import PerchLimits, PerchProblem
-from perch_gym.frames import plane_rotation
 from perch_gym.params import GRAVITY, RotorParams, nominal_mass_kg
+from perch_gym.sim.frames import plane_rotation
 
 MASS_KG = nominal_mass_kg()  # the vehicle's, from quadrotor.xml (paper: 1.131 kg); passed explicitly
 

@@ -6,8 +6,8 @@ import pytest
 
 import perch_gym  # noqa: F401
 from perch_gym.baselines.benchmark import gust
+from perch_gym.control.px4_hover import PX4HoverController, PX4PositionGains
 from perch_gym.params import AIR_DENSITY, DragParams
-from perch_gym.px4_hover import PX4HoverController, PX4PositionGains
 from tests.helpers import CEILING
 
 # PX4's defaults (src/modules/mc_pos_control): MPC_XY_P, MPC_XY_VEL_P_ACC, _I_ACC, _D_ACC.

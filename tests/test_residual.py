@@ -13,7 +13,7 @@ pytest.importorskip("stable_baselines3")
 import perch_gym  # noqa: E402, F401
 from perch_gym.baselines.scripted import ScriptedPerchPolicy  # noqa: E402
 from perch_gym.policies import load_policy  # noqa: E402
-from perch_gym.residual import check_residual, residual_action, residual_input  # noqa: E402
+from perch_gym.sb3.residual import check_residual, residual_action, residual_input  # noqa: E402
 from perch_gym.train.residual_env import PIPELINE, ResidualVecEnv, start_at_zero  # noqa: E402
 from tests.test_batches import cell, fly_both  # noqa: E402
 
@@ -107,7 +107,7 @@ def test_evaluate_flies_a_residual_policy_vehicle_by_vehicle(residual_zip):
 
 def test_train_residual_writes_a_card_that_loads_and_refuses_what_does_not_fit(tmp_path):
     from perch_gym.train.cli import build_parser, train
-    from perch_gym.validation import UsageError
+    from perch_gym.util.validation import UsageError
 
     common = ["--env", WALL, "--env-kwargs", json.dumps(KWARGS), "--n-envs", "2"]
     small = common + [

@@ -20,9 +20,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from perch_gym.normalisation import Normalisation, convert_pickle  # noqa: E402
 from perch_gym.policies import POLICY_DIR, load_policy  # noqa: E402
-from perch_gym.sb3_zip import algorithm_in_zip  # noqa: E402
+from perch_gym.sb3.normalisation import Normalisation, convert_pickle  # noqa: E402
+from perch_gym.sb3.sb3_zip import algorithm_in_zip  # noqa: E402
 
 RECORDED = Path(__file__).with_name("data") / "shipped_actions.npz"
 
@@ -160,7 +160,7 @@ def test_the_algorithm_comes_from_the_zip_and_a_card_that_disagrees_is_named(tmp
     ):
         load_policy(with_card)
     with pytest.raises(ValueError, match=r"holds a SAC model, not TD3"):
-        from perch_gym.sb3_zip import load_model
+        from perch_gym.sb3.sb3_zip import load_model
 
         load_model(sac_named_ppo, "td3")
 
@@ -184,7 +184,7 @@ def test_a_tqc_model_loads_without_pickles_and_acts_as_sb3_loads_it(tmp_path, us
     # loader rebuilds it (-4 for the four actions) and the model must act as the pickle's does.
     sb3_contrib = pytest.importorskip("sb3_contrib")
     from perch_gym.sb3 import make_perch_vec_env
-    from perch_gym.sb3_zip import load_model
+    from perch_gym.sb3.sb3_zip import load_model
 
     hyperparams = {"policy_kwargs": "dict(net_arch=[32, 32], n_critics=2, n_quantiles=5)", "use_sde": use_sde}
     venv = make_perch_vec_env("perch_gym/PerchCeiling-v0", n_envs=2, seed=0)
@@ -288,7 +288,7 @@ def test_a_file_that_cannot_load_or_cannot_fly_is_a_value_error_naming_it(tmp_pa
 
 
 def test_a_zip_entry_larger_than_its_limit_is_refused_before_it_is_read(tmp_path, monkeypatch):
-    from perch_gym import sb3_zip
+    from perch_gym.sb3 import sb3_zip
 
     zip_path = _copy_policy("ppo_PerchCeiling-v0", tmp_path, "ppo_mine")
     huge = tmp_path / "ppo_huge.zip"  # 65 MiB of zeros, deflated to ~64 KB

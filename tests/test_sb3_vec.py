@@ -1,4 +1,4 @@
-"""perch_gym.sb3: SB3's VecEnv contract over the batched env, VecNormalize and PPO on it."""
+"""perch_gym.sb3.vec_env: SB3's VecEnv contract over the batched env, VecNormalize and PPO on it."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
-from perch_gym.sb3 import PerchVecEnv, make_perch_vec_env  # noqa: E402
+from perch_gym.sb3.vec_env import PerchVecEnv, make_perch_vec_env  # noqa: E402
 
 
 def test_matches_sb3s_dummy_vec_env_step_for_step():

@@ -15,8 +15,8 @@ import jax  # noqa: E402
 
 import perch_gym  # noqa: E402, F401
 from perch_gym.policies import load_policy  # noqa: E402
-from perch_gym.sb3_zip import algorithm_in_zip, load_model  # noqa: E402
-from perch_gym.sbx_zip import STATES, build_sbx_model, sbx_model_bytes  # noqa: E402
+from perch_gym.sb3.sb3_zip import algorithm_in_zip, load_model  # noqa: E402
+from perch_gym.sb3.sbx_zip import STATES, build_sbx_model, sbx_model_bytes  # noqa: E402
 from perch_gym.train.cli import build_parser, train  # noqa: E402
 from perch_gym.train.run_files import model_bytes  # noqa: E402
 
@@ -100,8 +100,19 @@ def test_perch_gym_train_runs_resumes_and_carries_a_card(tmp_path):
     common = ["--out", str(out), "--checkpoint-every", "200", "--eval-every", "200", "--eval-episodes", "2",
               "--final-episodes", "2"]  # fmt: skip
     first = build_parser().parse_args(
-        ["--algo", "sbx_crossq", "--hyperparams", str(hyperparams), "--n-envs", "2", "--timesteps", "400",
-         "--threads", "1,1", *common]  # fmt: skip
+        [
+            "--algo",
+            "sbx_crossq",
+            "--hyperparams",
+            str(hyperparams),
+            "--n-envs",
+            "2",
+            "--timesteps",
+            "400",
+            "--threads",
+            "1,1",
+            *common,
+        ]  # fmt: skip
     )
     card = train(first)
     assert card["algorithm"] == "sbx_crossq" and card["threads"] == {"learner": 1, "step": 1}

@@ -17,8 +17,8 @@ import pytest
 import perch_gym  # noqa: F401  (registers the ids)
 from perch_gym.envs.observation import OBS_SLICES
 from perch_gym.envs.task import TaskConfig
-from perch_gym.frames import plane_rotation
 from perch_gym.sim import QuadSim
+from perch_gym.sim.frames import plane_rotation
 from tests.helpers import ANY_INCLINE, GROUND, WALL
 
 

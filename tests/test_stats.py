@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from perch_gym.stats import iqm, probability_of_improvement, stratified_bootstrap_ci, wilson_interval
+from perch_gym.util.stats import iqm, probability_of_improvement, stratified_bootstrap_ci, wilson_interval
 
 # x: 9 of 12 successes over 3 tasks; y: 3 of 9. The expected values were worked out by hand
 # (comments) and agree with rliable 1.2.0's aggregate_iqm / probability_of_improvement.

@@ -7,9 +7,9 @@ import json
 import numba
 import pytest
 
-from perch_gym.threads import DEFAULT, Threads, parse_threads
-from perch_gym.validation import UsageError
-from perch_gym.vector import PerchVectorEnv
+from perch_gym.envs.vector import PerchVectorEnv
+from perch_gym.util.threads import DEFAULT, Threads, parse_threads
+from perch_gym.util.validation import UsageError
 
 
 def test_threads_default_to_one_each_and_parse_both_forms():
@@ -41,9 +41,27 @@ def test_a_profiled_run_accounts_for_its_wall_clock_and_records_its_threads(tmp_
 
     out = tmp_path / "run"
     args = build_parser().parse_args(
-        ["--out", str(out), "--hyperparams", str(small_hyperparams(tmp_path, "ppo")), "--timesteps", "1024",
-         "--n-envs", "2", "--checkpoint-every", "512", "--eval-every", "512", "--eval-episodes", "2",
-         "--final-episodes", "1", "--profile", "--threads", "1,1"]  # fmt: skip
+        [
+            "--out",
+            str(out),
+            "--hyperparams",
+            str(small_hyperparams(tmp_path, "ppo")),
+            "--timesteps",
+            "1024",
+            "--n-envs",
+            "2",
+            "--checkpoint-every",
+            "512",
+            "--eval-every",
+            "512",
+            "--eval-episodes",
+            "2",
+            "--final-episodes",
+            "1",
+            "--profile",
+            "--threads",
+            "1,1",
+        ]  # fmt: skip
     )
     card = train(args)
     assert card["threads"] == {"learner": 1, "step": 1}

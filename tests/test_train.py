@@ -474,7 +474,7 @@ def test_critic_warmup_and_frozen_statistics_leave_the_source_actor_as_it_was(tm
         loaded = Normalisation.load(path)
         return loaded.obs_mean, loaded.obs_var
 
-    from perch_gym.normalisation import Normalisation
+    from perch_gym.sb3.normalisation import Normalisation
     from perch_gym.train.cli import CONSTANT_FEATURE_VAR
 
     mean, var = stats(ppo_run[1] / "model.vecnormalize.npz")

@@ -10,7 +10,7 @@ import pytest
 import perch_gym
 from perch_gym.control import ACTION_TYPES
 from perch_gym.envs.task import REWARD_TERMS
-from perch_gym.vector import PerchVectorEnv
+from perch_gym.envs.vector import PerchVectorEnv
 from tests.helpers import CEILING, WALL
 
 N = 8

@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 PARENT = """
 from perch_gym.baselines.benchmark.backends import run_tasks
-from perch_gym.baselines.benchmark.episodes import EpisodeTask
+from perch_gym.baselines.benchmark.tasks import EpisodeTask
 tasks = [
     EpisodeTask("sleepy", "tests.helpers:SleepingPolicy", "rates", 0.0, "nominal", i, i, randomize=False)
     for i in range(4)
@@ -87,9 +87,10 @@ def test_workers_and_the_resource_tracker_end_with_a_killed_parent():
 def test_each_compile_group_compiles_its_kernels(index):
     # A worker's share of the first compile (baselines/benchmark/warm_up.py): group 0 is the
     # batched step, group 1 the single env's step and the MINCO planner's objective.
-    from perch_gym import kernel, vector
     from perch_gym.baselines.benchmark.warm_up import COMPILE_GROUPS, compile_group
     from perch_gym.baselines.scripted import planner_kernel
+    from perch_gym.envs import vector
+    from perch_gym.sim import kernel
 
     compile_group(index + len(COMPILE_GROUPS))  # the index wraps around the groups
     kernels = [vector._step_all_serial] if index == 0 else [kernel.control_step, planner_kernel.objective]

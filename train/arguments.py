@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 
 from perch_gym.cli_checks import HelpFormatter
-from perch_gym.sb3_zip import ALGORITHMS
+from perch_gym.sb3.sb3_zip import ALGORITHMS
 
 DESCRIPTION = "Stable-Baselines3 on the batched perching envs, with checkpoints and resume."
 

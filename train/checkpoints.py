@@ -29,7 +29,12 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.atomic_files import current_umask, remove_abandoned_staging, staging_folder, write_bytes_atomic
+from perch_gym.util.atomic_files import (
+    current_umask,
+    remove_abandoned_staging,
+    staging_folder,
+    write_bytes_atomic,
+)
 
 FOLDER = "checkpoints"
 MANIFEST = "manifest.json"

@@ -19,7 +19,7 @@ import argparse
 
 # The run itself is in training.py, what it shares with perch-gym imitate in
 # run_files.py; the names below were importable from here and still are.
-from perch_gym.sb3_zip import ALGORITHMS
+from perch_gym.sb3.sb3_zip import ALGORITHMS
 from perch_gym.train.arguments import build_parser
 from perch_gym.train.run_files import (
     CONSTANT_FEATURE_VAR,

@@ -20,8 +20,8 @@ import numpy as np
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from perch_gym.atomic_files import write_csv_atomic
-from perch_gym.validation import check_number
+from perch_gym.util.atomic_files import write_csv_atomic
+from perch_gym.util.validation import check_number
 
 CURRICULUM_FILE = Path(__file__).resolve().parent / "hyperparams" / "curriculum.yml"
 STAGE_KEYS = ("incline_deg", "start_distance", "start_attitude", "reset_noise_scale", "randomize")
@@ -211,7 +211,7 @@ class CurriculumCallback(BaseCallback):
             return None
         self._last_evaluated = self.num_timesteps
         from perch_gym.envs.observation import OBS_SIZE
-        from perch_gym.memory import ObservationHistory
+        from perch_gym.sb3.memory import ObservationHistory
         from perch_gym.train.evaluate import evaluate
 
         env = self.training_env

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from perch_gym.atomic_files import save_figure_atomic
+from perch_gym.util.atomic_files import save_figure_atomic
 
 
 def read_progress(run: Path) -> dict[str, list[float]]:

@@ -25,7 +25,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
-from perch_gym.validation import check_number
+from perch_gym.util.validation import check_number
 
 
 def load_demonstrations(path: str | Path, perched_weight: float = 1.0) -> dict[str, np.ndarray]:

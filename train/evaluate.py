@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.stats import wilson_interval
+from perch_gym.util.stats import wilson_interval
 
 
 def evaluate(

@@ -39,7 +39,6 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic
 from perch_gym.cli_checks import (
     HelpFormatter,
     check_env,
@@ -49,7 +48,7 @@ from perch_gym.cli_checks import (
     parse_env_kwargs,
 )
 from perch_gym.envs.observation import OBS_SIZE
-from perch_gym.memory import ObservationHistory
+from perch_gym.sb3.memory import ObservationHistory
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, relabel_still
 from perch_gym.train.run_files import (
@@ -65,7 +64,8 @@ from perch_gym.train.run_files import (
     write_card,
 )
 from perch_gym.train.sequence_fit import fit_recurrent_actor
-from perch_gym.validation import UsageError, check_number, check_option
+from perch_gym.util.atomic_files import write_bytes_atomic, write_csv_atomic, write_json_atomic
+from perch_gym.util.validation import UsageError, check_number, check_option
 
 HYPERPARAMS_FILE = Path(__file__).resolve().parent / "hyperparams" / "ppo_imitation.yml"
 # The students: the SB3 algorithm whose actor is fitted, and its hyperparameter file.
@@ -571,7 +571,7 @@ class DaggerRun:
 
     def start(self, dataset_episodes: list[dict[str, Any]] | None) -> None:
         """Round 0: the pipeline's own episodes (flown now, or a dataset's), which fix the normalisation."""
-        from perch_gym.sb3_zip import algorithm_class
+        from perch_gym.sb3.sb3_zip import algorithm_class
 
         started = time.perf_counter()
         episodes = dataset_episodes or [
@@ -591,8 +591,8 @@ class DaggerRun:
 
     def resume(self, saved: dict[str, Any]) -> None:
         """The state ``saved`` (state.json) records: its network, statistics and labelled states."""
-        from perch_gym.normalisation import Normalisation
-        from perch_gym.sb3_zip import load_model
+        from perch_gym.sb3.normalisation import Normalisation
+        from perch_gym.sb3.sb3_zip import load_model
 
         self.normalisation = Normalisation.load(self.out / "model.vecnormalize.npz").wrap(self.venv)
         self.model = load_model(
@@ -741,7 +741,7 @@ class DaggerRun:
 
     def save(self) -> None:
         """The run's files, each atomically and state.json last (what --resume goes on from)."""
-        from perch_gym.normalisation import Normalisation
+        from perch_gym.sb3.normalisation import Normalisation
         from perch_gym.train.progress import PROGRESS_COLUMNS
 
         buffer = io.BytesIO()

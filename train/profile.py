@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from perch_gym.atomic_files import write_json_atomic, write_text_atomic
+from perch_gym.util.atomic_files import write_json_atomic, write_text_atomic
 
 # Section -> (what it is, the section it nests in: None = entered from the learning loop itself).
 SECTIONS = {
@@ -140,4 +140,3 @@ def profile_markdown(report: dict[str, Any]) -> str:
     lines += [f"| {name} | {row['seconds']:.1f} | {row['share']:.1%} | {row['calls']:,} | {row['what']} |"
               for name, row in rows]  # fmt: skip
     return "\n".join(lines) + "\n"
-

@@ -11,7 +11,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-from perch_gym.atomic_files import write_bytes_atomic, write_csv_atomic
+from perch_gym.util.atomic_files import write_bytes_atomic, write_csv_atomic
 
 PROGRESS_COLUMNS = ("timesteps", "wall_clock_s", "success_rate", "mean_return", "mean_length")
 

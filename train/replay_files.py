@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import write_bytes_atomic
+from perch_gym.util.atomic_files import write_bytes_atomic
 
 FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 _NAME = re.compile(r"replay_buffer_step_(\d+)\.npz")

@@ -1,11 +1,11 @@
 """Training a residual policy: the batched env seen through a base policy per vehicle.
 
 :class:`ResidualVecEnv` wraps perch_gym's SB3 ``VecEnv``
-(:func:`perch_gym.sb3.make_perch_vec_env`). Each vehicle gets its own base
+(:func:`perch_gym.sb3.vec_env.make_perch_vec_env`). Each vehicle gets its own base
 policy, built for its env (the pipeline plans for that vehicle and board);
-the learner sees :func:`perch_gym.residual.residual_input` (the observation
+the learner sees :func:`perch_gym.sb3.residual.residual_input` (the observation
 and the base's action for it) and its action is the correction, so the
-vehicles fly :func:`perch_gym.residual.residual_action`. The base runs in
+vehicles fly :func:`perch_gym.sb3.residual.residual_action`. The base runs in
 Python, one vehicle after another, beside the compiled step.
 """
 
@@ -17,14 +17,14 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from perch_gym.policies import import_factory
-from perch_gym.residual import PIPELINE, residual_action, residual_input, residual_observation_space
+from perch_gym.sb3.residual import PIPELINE, residual_action, residual_input, residual_observation_space
 
 
 class ResidualVecEnv(VecEnvWrapper):
     """perch_gym's SB3 ``VecEnv`` with a base policy per vehicle; the learner's action is the correction.
 
     Args:
-        venv: :func:`perch_gym.sb3.make_perch_vec_env`'s env (its vehicles: ``venv.vector_env.envs``).
+        venv: :func:`perch_gym.sb3.vec_env.make_perch_vec_env`'s env (its vehicles: ``venv.vector_env.envs``).
         base: ``module:factory`` of the base policy, built once per vehicle from its env.
         scale: the largest change of each action component, in (0, 1].
 

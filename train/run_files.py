@@ -20,14 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import write_json_atomic, write_text_atomic
-from perch_gym.hyperparams import (  # noqa: F401  (importable from here)
+from perch_gym.sb3.hyperparams import (  # noqa: F401  (importable from here)
     HYPERPARAMS_DIR,
     algorithm_kwargs,
     load_hyperparams,
     parse_policy_kwargs,
 )
-from perch_gym.validation import UsageError
+from perch_gym.util.atomic_files import write_json_atomic, write_text_atomic
+from perch_gym.util.validation import UsageError
 
 # The card's evaluation episodes are seeded from the run's seed plus this, clear
 # of training (seed + i) and of the evaluation env (seed + 10,000).
@@ -55,9 +55,9 @@ def jsonable(values: dict[str, Any]) -> dict[str, Any]:
 def model_bytes(model: Any) -> bytes:
     """The zip of ``model``, in memory (written to disk atomically by the caller).
 
-    SB3's own zip, or for an SBX model perch_gym's pickle-free one (:mod:`perch_gym.sbx_zip`).
+    SB3's own zip, or for an SBX model perch_gym's pickle-free one (:mod:`perch_gym.sb3.sbx_zip`).
     """
-    from perch_gym.sbx_zip import sbx_model_bytes
+    from perch_gym.sb3.sbx_zip import sbx_model_bytes
 
     algo = getattr(model, "perch_algorithm", None)  # set by build_sbx_model
     if algo is not None:

@@ -22,7 +22,7 @@ from perch_gym.train.run_files import (
     read_saved_run,
     restore_arguments,
 )
-from perch_gym.validation import UsageError, check_option
+from perch_gym.util.validation import UsageError, check_option
 
 # The arguments run.json keeps and --resume restores.
 RUN_KEYS = (

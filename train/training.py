@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from perch_gym.atomic_files import write_json_atomic
 from perch_gym.train.run_files import (
     algorithm_kwargs,
     evaluation_markdown,
@@ -28,7 +27,8 @@ from perch_gym.train.run_settings import (  # noqa: F401  (RUN_KEYS, default_env
     default_env_kwargs,
     restore_settings,
 )
-from perch_gym.validation import UsageError
+from perch_gym.util.atomic_files import write_json_atomic
+from perch_gym.util.validation import UsageError
 
 # Seeds of a curriculum's promotion evaluations, clear of training (seed + i), the
 # evaluation env (seed + 10,000) and the card's episodes (seed + 20,000).
@@ -49,7 +49,7 @@ class RunInputs(NamedTuple):
 
 def read_inputs(args: argparse.Namespace) -> RunInputs:
     """Everything the run reads before it starts, checked (UsageError naming what is wrong)."""
-    from perch_gym.threads import parse_threads
+    from perch_gym.util.threads import parse_threads
 
     args.allow_pickle = bool(getattr(args, "allow_pickle", False))
     args.thread_counts = parse_threads(getattr(args, "threads", None))
@@ -95,7 +95,7 @@ def _warm_start(args: argparse.Namespace) -> dict[str, Any] | None:
     """``--init-from``'s policy (None without it), refused if it holds another algorithm."""
     if not args.init_from:
         return None
-    from perch_gym.sb3_zip import algorithm_in_zip, check_weights
+    from perch_gym.sb3.sb3_zip import algorithm_in_zip, check_weights
 
     init = init_source(args.init_from)
     check_weights(init["zip"])
@@ -125,9 +125,9 @@ def init_source(name_or_path: str) -> dict[str, Any]:
 
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Run (or resume) one training run; return its card."""
-    from perch_gym.atomic_files import write_bytes_atomic
-    from perch_gym.normalisation import Normalisation
-    from perch_gym.threads import apply_learner_threads
+    from perch_gym.sb3.normalisation import Normalisation
+    from perch_gym.util.atomic_files import write_bytes_atomic
+    from perch_gym.util.threads import apply_learner_threads
 
     out = Path(args.out)
     hyperparams, elapsed_before, checkpoint, state, demonstration_loss, curriculum, init = read_inputs(args)
@@ -199,7 +199,7 @@ def _normalised_envs(args, hyperparams, venv, eval_venv, checkpoint, init):
     """The training and evaluation envs, wrapped in VecNormalize when the hyperparameters normalise."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from perch_gym.normalisation import Normalisation
+    from perch_gym.sb3.normalisation import Normalisation
 
     if not hyperparams.get("normalize", False):
         return venv, eval_venv
@@ -242,8 +242,8 @@ def _adaptable(venv: Any) -> None:
 
 def build_model(args, hyperparams, venv, checkpoint: Path | None, init: dict[str, Any] | None) -> Any:
     """The model: the checkpoint's, or a new one (with the warm start's weights)."""
-    from perch_gym.sb3_zip import algorithm_class, load_model
-    from perch_gym.sbx_zip import SBX_ALGORITHMS, build_sbx_model
+    from perch_gym.sb3.sb3_zip import algorithm_class, load_model
+    from perch_gym.sb3.sbx_zip import SBX_ALGORITHMS, build_sbx_model
 
     if checkpoint is not None:
         from perch_gym.train.replay_files import load_replay_buffer
@@ -338,7 +338,7 @@ class TrainingCallbacks:
 
     def checkpoint_files(self, model: Any, venv: Any) -> dict[str, bytes]:
         """One checkpoint's files: the model, its statistics and the histories up to now."""
-        from perch_gym.normalisation import Normalisation
+        from perch_gym.sb3.normalisation import Normalisation
 
         state = {
             "steps": int(model.num_timesteps),

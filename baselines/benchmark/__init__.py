@@ -5,10 +5,11 @@
   (local workers or Ray), :mod:`.metrics` and :mod:`.gust` (what an episode
   measures), :mod:`.aggregate`, :mod:`.report` and :mod:`.figures` (the
   outputs, ``results.json`` to ``benchmark_schema.json``);
-- ``perch-gym reproduce``: :mod:`.reproduce`, the paper's experiments;
-- ``perch-gym plan`` and the planner's timings: :mod:`.planning_report`;
-- ``perch-gym dataset``: :mod:`.dataset`, the scripted pipeline's episodes
-  as a Minari dataset.
+- ``perch-gym reproduce``: :mod:`.reproduce`, the paper's experiments.
+
+The planner's timings (``perch-gym plan``) live beside the planner, in
+:mod:`perch_gym.baselines.scripted.planning_report`; the Minari export
+(``perch-gym dataset``) in :mod:`perch_gym.baselines.dataset`.
 
 :class:`BenchmarkConfig`, :func:`run_benchmark` and :class:`RunOutcome` are
 exported here.

@@ -3,7 +3,7 @@
 A record is one policy x incline x condition cell: its success rate with the
 95 % Wilson interval and the mean (with count and standard deviation) of
 every per-episode metric over the episodes where it is defined. The
-aggregates across inclines follow rliable (:mod:`perch_gym.stats`), with
+aggregates across inclines follow rliable (:mod:`perch_gym.util.stats`), with
 each episode's success (0 or 1) as the score, episodes as runs and inclines
 as tasks. An episode whose policy raised counts as a failure.
 """
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.stats import (
+from perch_gym.util.stats import (
     iqm,
     probability_of_improvement,
     stratified_bootstrap_ci,

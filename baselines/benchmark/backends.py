@@ -24,11 +24,11 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from typing import Any
 
-from perch_gym.baselines.benchmark.batches import Episode, group_batches, new_profile, run_batch
-from perch_gym.baselines.benchmark.episodes import EpisodeTask
+from perch_gym.baselines.benchmark.batches import Episode, group_batches, run_batch
+from perch_gym.baselines.benchmark.records import BACKENDS, new_profile
+from perch_gym.baselines.benchmark.tasks import EpisodeTask
 from perch_gym.baselines.benchmark.warm_up import compile_group
 
-BACKENDS = ("local", "ray")
 OnResult = Callable[[EpisodeTask, "dict[str, Any] | None", "str | None"], None]
 OnProfile = Callable[["dict[str, float]"], None]
 
@@ -127,7 +127,7 @@ def run_tasks(
         backend: ``local`` (worker processes; ``workers == 1`` runs in this process) or ``ray``.
         workers: local worker processes (``ray``: CPUs of a local cluster that this call starts).
         on_profile: called with each batch's wall-clock split
-            (:func:`perch_gym.baselines.benchmark.batches.new_profile`) when it ends.
+            (:func:`perch_gym.baselines.benchmark.records.new_profile`) when it ends.
 
     """
     tasks = list(tasks)

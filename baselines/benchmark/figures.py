@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import save_figure_atomic
 from perch_gym.baselines.benchmark.aggregate import group_episodes
-from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
+from perch_gym.baselines.benchmark.tasks import HOVER_REFERENCE
+from perch_gym.util.atomic_files import save_figure_atomic
 
 
 def _pyplot():

@@ -17,24 +17,23 @@ there plus Dryden turbulence with the jet's intensity and length scale there
 from the env's: the same seed gives the same gust. ``turbulence=None`` gives
 the steady gust instead, any other :class:`~perch_gym.params.TurbulenceParams`
 that turbulence. The hovering reference holds its point with PX4's position
-loops and default gains (:class:`~perch_gym.px4_hover.PX4HoverController`),
+loops and default gains (:class:`~perch_gym.control.px4_hover.PX4HoverController`),
 as the paper's PX4-based vehicle does.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from perch_gym.baselines.benchmark.metrics import position_rmse_m
+from perch_gym.control.px4_hover import PX4HoverController
 from perch_gym.envs.episode_wind import spawn_generator
 from perch_gym.params import TurbulenceParams
 from perch_gym.physics.fan_jet import FanJet
 from perch_gym.physics.wind import WindSeries
-from perch_gym.px4_hover import PX4HoverController
 
 PAPER_FAN = FanJet()  # the paper's fan: 5 m/s at 1 m (the sizes are our assumptions; see FanJet)
 FAN_DISTANCE_M = 1.0  # the paper's fan-to-vehicle distance
@@ -43,8 +42,6 @@ FAN_TURBULENCE = PAPER_FAN.turbulence(FAN_DISTANCE_M)  # sigma_u / V 0.165, L_u 
 GUST_SECONDS = 25.0  # how long the paper's fan blew
 PERCHED_BEFORE_GUST_S = 1.0  # perched this long without a break before the fan starts
 PERCH_DEADLINE_S = 15.0  # a policy that has not perched by then fails the perched test
-
-PolicyFactory = Callable[[Any], Any]  # env -> object with SB3's predict
 
 
 def gust_wind(env: Any, speed_m_s: float) -> np.ndarray:
@@ -76,31 +73,26 @@ def gust_episode_seconds(
     perch_deadline_s: float = PERCH_DEADLINE_S,
     settle_s: float = PERCHED_BEFORE_GUST_S,
 ) -> float:
-    """The ``max_episode_seconds`` an env needs for :func:`perched_gust_test`."""
+    """The ``max_episode_seconds`` an env needs for the perched gust test."""
     return perch_deadline_s + settle_s + seconds + 0.5
-
-
-def act(policy: Any, obs: np.ndarray, first: bool) -> tuple[np.ndarray, float]:
-    """One deterministic ``predict`` (``episode_start`` on an episode's first step) and its wall time, s."""
-    start = time.perf_counter()
-    action, _ = policy.predict(obs, None, np.array([first]), True)
-    return np.asarray(action, dtype=np.float32).reshape(4), time.perf_counter() - start
-
-
-def _check_length(env: Any, needed_s: float) -> None:
-    limit = env.unwrapped.config.max_episode_seconds
-    if limit < needed_s - 1e-9:
-        raise ValueError(f"max_episode_seconds must be >= {needed_s:g} s for this gust test, got {limit:g}")
 
 
 class PerchedGust:
     """One vehicle's perched gust test, step by step: wait for the perch, then blow and record.
 
-    The single env (:func:`perched_gust_test`) and a batch of vehicles
-    (:mod:`perch_gym.baselines.benchmark.batches`) both drive it: before each
-    step :meth:`wind` gives the wind to set (None: leave it off), after each
-    step :meth:`observe` takes the step's ``info`` and says whether the test
-    is over. Arguments as :func:`perched_gust_test`'s.
+    The perched gust loop (:func:`perch_gym.baselines.benchmark.flights.fly_perched_gust`)
+    drives one for each vehicle: before each step :meth:`wind` gives the wind
+    to set (None: leave it off), after each step :meth:`observe` takes the
+    step's ``info`` and says whether the test is over.
+
+    Args:
+        env: the vehicle's PerchEnv (its wind generator and time step).
+        speed_m_s: wind speed, m/s.
+        seconds: the gust window, s.
+        perch_deadline_s: the policy must have perched by this time, s (and then stay ``settle_s``).
+        settle_s: perched time without a break before the gust, s.
+        turbulence: turbulence about the gust's mean (the fan's by default; None: a steady gust).
+
     """
 
     def __init__(
@@ -138,91 +130,10 @@ class PerchedGust:
         return now - self.gust_start >= self.seconds - 1e-9
 
     def result(self, crashed: bool, compute: list[float]) -> dict[str, Any]:
-        """The test's result (see :func:`perched_gust_test`) once it is over; ``crashed`` at its end."""
+        """The test's result (:func:`gust_result`) once it is over; ``crashed``: at its end."""
         dt = self.env.unwrapped.dt
         held = self.gust_start is not None and not crashed and len(self.window) >= round(self.seconds / dt)
         return gust_result(self.gust_start is not None, held, self.gust_start, self.window, compute, dt)
-
-
-def perched_gust_test(
-    env: Any,
-    policy_factory: PolicyFactory,
-    seed: int,
-    speed_m_s: float = GUST_SPEED_M_S,
-    seconds: float = GUST_SECONDS,
-    perch_deadline_s: float = PERCH_DEADLINE_S,
-    settle_s: float = PERCHED_BEFORE_GUST_S,
-    turbulence: TurbulenceParams | None = FAN_TURBULENCE,
-) -> dict[str, Any]:
-    """Perch without wind, then once perched ``settle_s`` without a break blow for ``seconds``.
-
-    Args:
-        env: a PerchEnv (wrapped or not), with no wind and ``max_episode_seconds`` at least
-            :func:`gust_episode_seconds`.
-        policy_factory: builds the policy from ``env`` (``ScriptedPerchPolicy`` is one;
-            ``lambda env: loaded_model`` for an SB3 policy).
-        seed: the reset seed.
-        speed_m_s: wind speed, m/s.
-        seconds: the gust window, s.
-        perch_deadline_s: the policy must have perched by this time, s (and then stay ``settle_s``).
-        settle_s: perched time without a break before the gust, s.
-        turbulence: Dryden turbulence about the gust's mean (the fan's by default; None: a steady gust).
-
-    Returns:
-        ``perched`` (it perched in time), ``held`` (no crash in the window), ``rmse_m``
-        (None unless both), ``gust_start_s``, ``error_m`` (distance from the window's
-        mean position, every ``error_dt_s``) and ``compute_s`` (predict wall times).
-
-    """
-    _check_length(env, perch_deadline_s + settle_s + seconds)
-    policy = policy_factory(env)
-    obs, info = env.reset(seed=seed)
-    env.unwrapped.sim.set_wind(np.zeros(3))
-    test = PerchedGust(env, speed_m_s, seconds, perch_deadline_s, settle_s, turbulence)
-    compute: list[float] = []
-    terminated = truncated = False
-    while not (terminated or truncated):
-        action, wall = act(policy, obs, not compute)
-        compute.append(wall)
-        wind = test.wind()
-        if wind is not None:
-            env.unwrapped.sim.set_wind(wind)
-        obs, _, terminated, truncated, info = env.step(action)
-        if test.observe(info):
-            break
-    env.unwrapped.sim.set_wind(np.zeros(3))
-    return test.result(bool(info["crashed"]), compute)
-
-
-def hover_gust_test(
-    env: Any,
-    seed: int,
-    speed_m_s: float = GUST_SPEED_M_S,
-    seconds: float = GUST_SECONDS,
-    turbulence: TurbulenceParams | None = FAN_TURBULENCE,
-) -> dict[str, Any]:
-    """The hovering reference: :func:`hover_reference` holds the start point, wind on for ``seconds``.
-
-    ``turbulence`` as in :func:`perched_gust_test`. Returns the same keys as
-    :func:`perched_gust_test` (``perched`` is always True: no perch is asked).
-    """
-    _check_length(env, seconds)
-    if env.unwrapped.action_type != "rates":
-        raise ValueError(f"the hover test needs action_type='rates', got {env.unwrapped.action_type!r}")
-    obs, info = env.reset(seed=seed)
-    sim = env.unwrapped.sim
-    controller = hover_reference(env, np.array(info["position"]))
-    wind = gust_winds(env, speed_m_s, turbulence)
-    window, compute = [], []
-    terminated = truncated = False
-    while not (terminated or truncated) and len(window) < round(seconds / env.unwrapped.dt):
-        action, wall = act(controller, obs, not compute)
-        compute.append(wall)
-        sim.set_wind(next(wind))
-        obs, _, terminated, truncated, info = env.step(action)
-        window.append(np.array(info["position"], dtype=float))
-    sim.set_wind(np.zeros(3))
-    return gust_result(True, not info["crashed"] and not terminated, 0.0, window, compute, env.unwrapped.dt)
 
 
 ERROR_EVERY = 10  # steps between stored samples of the error series
@@ -231,7 +142,14 @@ ERROR_EVERY = 10  # steps between stored samples of the error series
 def gust_result(
     perched: bool, held: bool, gust_start: float | None, window: list, compute: list, dt: float
 ) -> dict:
-    """A gust test's result from its window of positions and its predict wall times, s."""
+    """A gust test's result from its window of positions and its predict wall times, s.
+
+    Returns:
+        ``perched`` (it perched in time), ``held`` (no crash in the window), ``rmse_m``
+        (None unless both), ``gust_start_s``, ``error_m`` (distance from the window's
+        mean position, every ``error_dt_s``) and ``compute_s`` (predict wall times).
+
+    """
     positions = np.array(window).reshape(-1, 3)
     error = np.linalg.norm(positions - positions.mean(axis=0), axis=1) if len(window) else np.zeros(0)
     return {

@@ -1,6 +1,6 @@
 """The benchmark's outputs: results.json (schema ``benchmark_schema.json``), results.md, results.csv, figures.
 
-Every file is written through :mod:`perch_gym.atomic_files` (temporary file and
+Every file is written through :mod:`perch_gym.util.atomic_files` (temporary file and
 rename), so a run interrupted or repeated into the same folder never leaves a
 half-written one.
 """
@@ -19,7 +19,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from perch_gym.atomic_files import markdown_table, write_json_atomic, write_text_atomic
 from perch_gym.baselines.benchmark.aggregate import (
     GUST_METRICS,
     MISSION_METRICS,
@@ -30,7 +29,9 @@ from perch_gym.baselines.benchmark.aggregate import (
     group_episodes,
     mission_aggregates,
 )
-from perch_gym.baselines.benchmark.episodes import HOVER_REFERENCE
+from perch_gym.baselines.benchmark.records import BenchmarkConfig, RunOutcome
+from perch_gym.baselines.benchmark.tasks import HOVER_REFERENCE
+from perch_gym.util.atomic_files import markdown_table, write_json_atomic, write_text_atomic
 
 SCHEMA_PATH = Path(__file__).with_name("benchmark_schema.json")
 SCHEMA_VERSION = 1
@@ -64,7 +65,7 @@ def machine() -> dict[str, Any]:
     }
 
 
-def build_records(config: Any, outcome: Any) -> list[dict[str, Any]]:
+def build_records(config: BenchmarkConfig, outcome: RunOutcome) -> list[dict[str, Any]]:
     """One record per policy x incline x condition, in the order asked for."""
     cells = group_episodes(outcome.episodes)
     conditions = ("nominal", "gust") if config.wind else ("nominal",)
@@ -79,7 +80,7 @@ def build_records(config: Any, outcome: Any) -> list[dict[str, Any]]:
     return records
 
 
-def build_results(config: Any, outcome: Any) -> dict[str, Any]:
+def build_results(config: BenchmarkConfig, outcome: RunOutcome) -> dict[str, Any]:
     """The whole of results.json."""
     records = build_records(config, outcome)
     runnable = [p.name for p in outcome.policies if not (p.error or p.unavailable)]
@@ -340,9 +341,8 @@ def csv_report(records: list[dict[str, Any]]) -> str:
     return buffer.getvalue()
 
 
-def console_summary(outcome: Any) -> str:
-    """What the command prints: notes and the nominal table."""
-    results = outcome.results
+def console_summary(results: dict[str, Any]) -> str:
+    """What the command prints (from results.json's content): notes and the nominal table."""
     notes = "\n".join(_notes(results))
     return (
         (notes + "\n" if notes else "")
@@ -351,19 +351,20 @@ def console_summary(outcome: Any) -> str:
     )
 
 
-def write_report(config: Any, outcome: Any) -> list[Path]:
-    """Write every output under ``config.out``; return their paths."""
+def write_report(results: dict[str, Any], episodes: list[dict[str, Any]], out: Path) -> list[Path]:
+    """Write every output of ``results`` (:func:`build_results`) and its ``episodes`` under ``out``.
+
+    Returns the paths written. ``results["profile"]["report_s"]`` gets the time this took.
+    """
     from perch_gym.baselines.benchmark.figures import write_figures
 
     start = time.perf_counter()
-    out = Path(config.out)
-    results = build_results(config, outcome)
-    outcome.results = results
+    out = Path(out)
     paths = [
         write_text_atomic(out / "results.md", markdown_report(results)),
         write_text_atomic(out / "results.csv", csv_report(results["records"])),
     ]
-    paths += write_figures(results, outcome.episodes, out)
+    paths += write_figures(results, episodes, out)
     results["profile"]["report_s"] = round(time.perf_counter() - start, 3)
     paths.insert(0, write_json_atomic(out / "results.json", results))
     return paths + [Path(v) for v in results["videos"]]

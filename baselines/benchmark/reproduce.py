@@ -24,19 +24,23 @@ import time
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.baselines.benchmark import gust
-from perch_gym.baselines.benchmark.episodes import run_nominal
+from perch_gym.baselines.benchmark.flights import hover_gust_episode, nominal_episode, perched_gust_episode
 from perch_gym.baselines.benchmark.metrics import perched_power_w, tilt_time_s, time_to_perch_s
-from perch_gym.baselines.scripted import ScriptedPerchPolicy
-from perch_gym.cascade import plane_roll_pitch
+from perch_gym.baselines.benchmark.tasks import SCRIPTED_SOURCE
 from perch_gym.cli_checks import check_seed
+from perch_gym.control.cascade import plane_roll_pitch
 from perch_gym.envs.episode_wind import INTENSITY_RANGE, LENGTH_RANGE_M
 from perch_gym.params import TurbulenceParams
-from perch_gym.validation import UsageError, check_option
+from perch_gym.util.atomic_files import (
+    markdown_table,
+    save_figure_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
+from perch_gym.util.validation import UsageError, check_option
 
 INCLINES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)
 # The paper's figures (Sec. V; docs/physics.md, "The paper's numbers the model is held to").
@@ -54,10 +58,7 @@ PAPER = {
 
 def demonstration(incline_deg: float, seed: int) -> dict[str, Any]:
     """One nominal scripted episode at ``incline_deg``: its trace and its figures of merit."""
-    env = gym.make("perch_gym/Perch-v0", incline_deg=incline_deg)
-    policy = ScriptedPerchPolicy(env)
-    trace = run_nominal(env, policy, seed)
-    env.close()
+    trace, policy, env = nominal_episode(SCRIPTED_SOURCE, seed, incline_deg)
     info = trace.final_info
     a = {name: series[1:] for name, series in trace.arrays().items() if name != "compute_s"}  # the steps
     rows = [
@@ -82,7 +83,7 @@ def demonstration(incline_deg: float, seed: int) -> dict[str, Any]:
         "hover_power_w": float(info["hover_power_w"]),
         "holding_power_w": perched_power_w(t, power, perched),
         "time_to_perch_s": time_to_perch_s(t, perched),
-        "tilt_time_s": tilt_time_s(t, a["body_z"], env.unwrapped.config.perch_tilt_deg),
+        "tilt_time_s": tilt_time_s(t, a["body_z"], env.config.perch_tilt_deg),
         "t_min": policy.throttle.t_min,
         "t_perch": policy.throttle.t_perch,
         "throttle_phase": policy.throttle.phase,
@@ -94,11 +95,8 @@ def gust_experiment(
     seed: int, seconds: float, turbulence: TurbulenceParams | None = gust.FAN_TURBULENCE
 ) -> dict[str, Any]:
     """The paper's fan on the ceiling perch and on the hovering vehicle (Fig. 11); None: a steady gust."""
-    length = gust.gust_episode_seconds(seconds)
-    env = gym.make("perch_gym/PerchCeiling-v0", max_episode_seconds=length)
-    perched = gust.perched_gust_test(env, ScriptedPerchPolicy, seed, seconds=seconds, turbulence=turbulence)
-    hovering = gust.hover_gust_test(env, seed, seconds=seconds, turbulence=turbulence)
-    env.close()
+    perched = perched_gust_episode(SCRIPTED_SOURCE, seed, seconds, turbulence=turbulence)
+    hovering = hover_gust_episode(seed, seconds, turbulence=turbulence)
     for result in (perched, hovering):
         result.pop("compute_s")
     described = None

@@ -1,7 +1,7 @@
 """``perch-gym benchmark``: every policy at every incline and condition, cached per episode.
 
 The runner resolves the policies (``scripted``, shipped names, paths to SB3
-zips), turns the request into :class:`~perch_gym.baselines.benchmark.episodes.EpisodeTask`
+zips), turns the request into :class:`~perch_gym.baselines.benchmark.tasks.EpisodeTask`
 objects each seeded from (seed, policy, incline, condition, episode index),
 runs the ones not cached under ``--out/episodes`` on the chosen backend, and
 hands everything to :mod:`perch_gym.baselines.benchmark.report`. A policy that
@@ -21,89 +21,31 @@ import re
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from perch_gym.atomic_files import write_json_atomic
 from perch_gym.baselines.benchmark import gust
 from perch_gym.baselines.benchmark.aggregate import MISSION_METRICS, NOMINAL_METRICS
-from perch_gym.baselines.benchmark.backends import BACKENDS, run_tasks
-from perch_gym.baselines.benchmark.batches import new_profile
-from perch_gym.baselines.benchmark.episodes import (
-    HOVER_REFERENCE,
-    SCRIPTED,
-    SCRIPTED_SOURCE,
-    EpisodeTask,
-    import_factory,
-    is_factory_source,
+from perch_gym.baselines.benchmark.backends import run_tasks
+from perch_gym.baselines.benchmark.pilots import is_factory_source
+from perch_gym.baselines.benchmark.records import (
+    BACKENDS,
+    DEFAULT_EPISODES,
+    DEFAULT_INCLINES,
+    MISSION_SECONDS,
+    BenchmarkConfig,
+    PolicyEntry,
+    RunOutcome,
 )
-from perch_gym.validation import UsageError, check_option
+from perch_gym.baselines.benchmark.tasks import HOVER_REFERENCE, SCRIPTED, SCRIPTED_SOURCE, EpisodeTask
+from perch_gym.policies import import_factory
+from perch_gym.util.atomic_files import write_json_atomic
+from perch_gym.util.validation import UsageError
 
-DEFAULT_INCLINES = (0.0, 45.0, 90.0, 135.0, 180.0)
-DEFAULT_EPISODES = 20
 QUICK_EPISODES = 3
 QUICK_GUST_SECONDS = 10.0  # a shorter window than the paper's 25 s keeps --quick under 3 minutes
-MISSION_SECONDS = 30.0  # the mission condition: perch and stay perched this long from the start
 EXIT_POLICY_ERROR = 2
-
-
-@dataclass(frozen=True)
-class BenchmarkConfig:
-    """What one benchmark run evaluates (the CLI's options)."""
-
-    policies: tuple[str, ...] | None = None  # None: scripted + every shipped policy
-    inclines: tuple[float, ...] = DEFAULT_INCLINES
-    episodes: int = DEFAULT_EPISODES
-    gust_episodes: int | None = None  # None: ``episodes``; fewer keeps a slow policy's run short
-    seed: int = 0
-    randomize: bool = True
-    wind: bool = False
-    gust_seconds: float = gust.GUST_SECONDS
-    episode_seconds: float | None = None  # None: the env's default
-    out: str = "out/benchmark"
-    workers: int = 1
-    backend: str = "local"
-    resume: bool = False
-    video: bool = True
-    mission: bool = False  # the mission condition (energy to perch and stay perched mission_seconds)
-    mission_seconds: float = MISSION_SECONDS
-    mission_episodes: int | None = None  # None: ``episodes``
-
-    def check(self) -> BenchmarkConfig:
-        """Return self, or raise UsageError naming the option and its allowed range."""
-        if not self.inclines:
-            raise UsageError("--inclines must name at least one incline in [0, 180] deg")
-        for angle in self.inclines:
-            check_option("--inclines", angle, 0.0, 180.0)
-        check_option("--episodes", self.episodes, 1, 100_000, integer=True)
-        check_option("--seed", self.seed, 0, 2**31 - 1, integer=True)
-        check_option("--gust-seconds", self.gust_seconds, 0.1, 600.0)
-        if self.gust_episodes is not None:
-            check_option("--gust-episodes", self.gust_episodes, 1, 100_000, integer=True)
-        if self.episode_seconds is not None:
-            check_option("--episode-seconds", self.episode_seconds, 0.1, 600.0)
-        check_option("--mission-seconds", self.mission_seconds, 1.0, 600.0)
-        if self.mission_episodes is not None:
-            check_option("--mission-episodes", self.mission_episodes, 1, 100_000, integer=True)
-        check_option("--workers", self.workers, 1, 1024, integer=True)
-        if self.backend not in BACKENDS:
-            raise UsageError(f"--backend must be one of {BACKENDS}, got {self.backend!r}")
-        return self
-
-
-@dataclass
-class PolicyEntry:
-    """A policy the benchmark was asked for, resolved (or the reason it could not be)."""
-
-    name: str
-    source: str = ""
-    action_type: str = "rates"
-    trained_on: str | None = None  # the env id of its card
-    trained_at_deg: float | None = None
-    digest: str = ""  # of the policy file: a changed file invalidates its cached episodes
-    error: str | None = None  # a file that is missing or not a loadable policy
-    unavailable: str | None = None  # the scripted policy, not installed
 
 
 def shipped_policy_names() -> list[str]:
@@ -300,30 +242,11 @@ def _valid_result(result: Any, kind: str) -> bool:
     return kind != "video" or isinstance(result.get("video"), str)
 
 
-@dataclass
-class RunOutcome:
-    """What :func:`run_benchmark` did."""
-
-    episodes: list[dict[str, Any]] = field(default_factory=list)
-    policies: list[PolicyEntry] = field(default_factory=list)
-    computed: int = 0
-    cached: int = 0
-    wall_clock_s: float = 0.0
-    paths: list[Path] = field(default_factory=list)
-    results: dict[str, Any] = field(default_factory=dict)  # results.json's content
-    profile: dict[str, float] = field(default_factory=new_profile)  # summed over the batches run
-
-    @property
-    def policy_errors(self) -> list[str]:
-        """One line per policy that could not be loaded."""
-        return [f"{p.name}: {p.error}" for p in self.policies if p.error]
-
-
 def run_benchmark(config: BenchmarkConfig, progress: bool = True) -> RunOutcome:
     """Run (or resume) the benchmark and write its outputs under ``config.out``."""
     from tqdm import tqdm
 
-    from perch_gym.baselines.benchmark.report import write_report
+    from perch_gym.baselines.benchmark.report import build_results, write_report
 
     config.check()
     start = time.perf_counter()
@@ -360,7 +283,8 @@ def run_benchmark(config: BenchmarkConfig, progress: bool = True) -> RunOutcome:
     with bar:
         run_tasks([task for task, _ in todo], store, config.backend, config.workers, add_profile)
     outcome.wall_clock_s = time.perf_counter() - start
-    outcome.paths = write_report(config, outcome)
+    outcome.results = build_results(config, outcome)
+    outcome.paths = write_report(outcome.results, outcome.episodes, out)
     return outcome
 
 
@@ -431,7 +355,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         dest="video",
         action="store_false",
         help="skip the MP4s: each policy at the incline it was trained at; the pipeline and a "
-        "generalist at every incline"
+        "generalist at every incline",
     )
     parser.add_argument(
         "--profile",
@@ -484,7 +408,7 @@ def main(args: argparse.Namespace) -> int:
     from perch_gym.baselines.benchmark.report import console_summary, profile_summary
 
     outcome = run_benchmark(config_from_args(args), progress=sys.stderr.isatty())
-    print(console_summary(outcome))
+    print(console_summary(outcome.results))
     if args.profile:
         print(profile_summary(outcome.results))
     for path in outcome.paths:

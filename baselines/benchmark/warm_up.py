@@ -16,7 +16,7 @@ import numpy as np
 
 def compile_batched() -> None:
     """The batched env's step (one compile serves every action type: it is an integer argument)."""
-    from perch_gym.vector import PerchVectorEnv
+    from perch_gym.envs.vector import PerchVectorEnv
 
     vec = PerchVectorEnv(1, num_threads=1)
     vec.reset(seed=0)

@@ -6,7 +6,10 @@
 - :mod:`.throttle_ramp`: throttle control once the guards touch the plane, which
   finds ``T_min`` by ramping the throttle down in flight;
 - :mod:`.policy`: the phases strung together as
-  :class:`ScriptedPerchPolicy`, exported here.
+  :class:`ScriptedPerchPolicy`, exported here;
+- :mod:`.planning_report`: the planner's and the MPC's timings and the paper's
+  cases drawn (``perch-gym plan``, ``perch-gym perf``); :mod:`.compare_planners`
+  times the planner of several commits side by side.
 """
 
 from perch_gym.baselines.scripted.policy import ScriptedConfig, ScriptedPerchPolicy

@@ -40,9 +40,9 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from perch_gym.cascade import plane_roll_pitch
+from perch_gym.control.cascade import plane_roll_pitch
 from perch_gym.params import GRAVITY
-from perch_gym.validation import check_number
+from perch_gym.util.validation import check_number
 
 STATE_SIZE, INPUT_SIZE = 6, 3
 # Input components, paper order (eq. 2): along plane z, y, x.

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perch_gym.frames import plane_rotation
 from perch_gym.params import GRAVITY, RotorParams
+from perch_gym.sim.frames import plane_rotation
 
 # The paper's three cases split at these inclines (Sec. II-B): (b) below
 # CASE_A_FROM_DEG, (a) up to CASE_C_ABOVE_DEG, (c) beyond.

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-# Compiled whether or not the physics can link MuJoCo (perch_gym._jit): nothing here calls it.
+# Compiled whether or not the physics can link MuJoCo (perch_gym.util.jit): nothing here calls it.
 # NUMBA_DISABLE_JIT=1 still runs it as Python.
 jit = numba.njit(cache=True, nogil=True)
 

@@ -50,11 +50,11 @@ from perch_gym.baselines.scripted.perch_problem import (
     PerchProblem,
 )
 from perch_gym.baselines.scripted.throttle_ramp import ThrottleConfig, ThrottleController
-from perch_gym.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
+from perch_gym.control.cascade import CascadeController, hover_fraction_from_rotors, plane_roll_pitch
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.frames import plane_rotation, rotate_about, up_in_plane_from
 from perch_gym.params import GRAVITY
 from perch_gym.physics.rotor import command_for_fraction, thrust_fraction
+from perch_gym.sim.frames import plane_rotation, rotate_about, up_in_plane_from
 
 # The planner's cost per second of plan (PlannerConfig.time_weight, default 200):
 # at 200 the tilt to 45 deg took 2.07-2.39 s, at 800 1.67-1.91 s (the paper: < 2 s).

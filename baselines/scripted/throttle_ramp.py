@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perch_gym.validation import check_number
+from perch_gym.util.validation import check_number
 
 PHASES = ("push", "search", "recover", "settle", "hold", "rotors_off")
 

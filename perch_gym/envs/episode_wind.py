@@ -17,7 +17,7 @@ import numpy as np
 
 from perch_gym.params import TurbulenceParams
 from perch_gym.physics.wind import WindSeries, wind_vector
-from perch_gym.validation import check_real
+from perch_gym.util.validation import check_real
 
 TURBULENCE_MODELS = ("none", "dryden")
 INTENSITY_RANGE = (0.0, 1.0)  # sigma_u / wind_speed; jets and severe weather stay below ~0.3

@@ -1,7 +1,7 @@
 """The ``info`` of a step: its keys, and the verdict rules both envs share.
 
 The single env builds its dict with :func:`step_info`; the batched env
-(:mod:`perch_gym.vector`) stacks the same keys, in :data:`INFO_KEYS` order plus
+(:mod:`perch_gym.envs.vector`) stacks the same keys, in :data:`INFO_KEYS` order plus
 one ``reward_<term>`` per reward term, and both take the verdict (perched,
 perched time, ``is_success``) from :func:`verdict`, on a number or an array.
 """
@@ -12,8 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym import kernel
-from perch_gym.sim import QuadSim
+from perch_gym.sim import QuadSim, kernel
 
 _POSITION, _VELOCITY = kernel.STATE_SLICES["position"], kernel.STATE_SLICES["velocity"]
 # Every step's info keys, in order (then reward_<term> for each reward term).

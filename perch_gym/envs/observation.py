@@ -3,7 +3,7 @@
 One table, :data:`OBS_FIELDS`, defines the flat float32 observation; the
 slices, the size and the space's bounds derive from it. All vectors are in the
 plane frame unless stated. The first four fields are the plane-frame state of
-:mod:`perch_gym.kernel`, copied as they are.
+:mod:`perch_gym.sim.kernel`, copied as they are.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from perch_gym import kernel
-from perch_gym._jit import jit
+from perch_gym.sim import kernel
+from perch_gym.util.jit import jit
 
 # (name, size, bound): the observation is clipped to [-bound, bound] per element.
 OBS_FIELDS: tuple[tuple[str, int, float], ...] = (

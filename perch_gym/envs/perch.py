@@ -16,8 +16,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from perch_gym import control, kernel
-from perch_gym._jit import jit
+from perch_gym import control
 from perch_gym.envs import placement, task
 from perch_gym.envs.episode_wind import EpisodeWind
 from perch_gym.envs.info import step_info
@@ -32,8 +31,9 @@ from perch_gym.params import (
     apply_overrides,
     check_override,
 )
-from perch_gym.sim import MIN_START_HEIGHT_M, QuadSim
-from perch_gym.validation import check_bool, check_integer, check_real, check_vector3
+from perch_gym.sim import MIN_START_HEIGHT_M, QuadSim, kernel
+from perch_gym.util.jit import jit
+from perch_gym.util.validation import check_bool, check_integer, check_real, check_vector3
 
 __all__ = ["OBS_SIZE", "OBS_SLICES", "PerchEnv"]
 
@@ -95,7 +95,7 @@ class PerchEnv(gym.Env):
     its largest noise: 0.335 m by default, 0.508 m with ``randomize=True``.
 
     ## Episode state shared with the batched env
-    :class:`perch_gym.vector.PerchVectorEnv` resets each vehicle through this
+    :class:`perch_gym.envs.vector.PerchVectorEnv` resets each vehicle through this
     env and steps it in compiled code, from these: ``rules`` (the task's rules,
     :func:`task.make_rules`), ``progress`` (distance to the perch point,
     perched time, steps), ``previous_action`` (the last clipped action) and

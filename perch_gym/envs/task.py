@@ -16,9 +16,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from perch_gym._jit import jit, records
-from perch_gym.kernel import STATE_COS_TILT, STATE_POSITION, STATE_VELOCITY
-from perch_gym.validation import check_real
+from perch_gym.sim.kernel import STATE_COS_TILT, STATE_POSITION, STATE_VELOCITY
+from perch_gym.util.jit import jit, records
+from perch_gym.util.validation import check_real
 
 REWARD_TERMS = ("progress", "alignment", "contact", "perched", "power", "crash")
 
@@ -328,7 +328,7 @@ def start_quaternion(yaw: float, tilt: np.ndarray, toward_plane_rad: float = 0.0
     """Start attitude (w, x, y, z): yaw about world z, a pitch toward the plane, then a small ``tilt``.
 
     ``toward_plane_rad`` turns the body about its x axis (plane x) by minus
-    that angle, as :func:`perch_gym.frames.plane_rotation` turns the plane: at
+    that angle, as :func:`perch_gym.sim.frames.plane_rotation` turns the plane: at
     the plane's incline the body frame is the plane frame, the perched attitude.
     """
     q_yaw = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])

@@ -24,7 +24,7 @@ import dataclasses
 
 import numpy as np
 
-from perch_gym._jit import jit
+from perch_gym.util.jit import jit
 
 CONTACT_SENSORS = (
     tuple(f"pad{i}_board" for i in range(4))

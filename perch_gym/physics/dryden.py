@@ -23,8 +23,8 @@ import math
 
 import numpy as np
 
-from perch_gym._jit import jit
 from perch_gym.params import TurbulenceParams
+from perch_gym.util.jit import jit
 
 COMPONENTS = ("u", "v", "w")  # along the mean wind, horizontal across it, vertical
 FORMS = ("MIL-F-8785C", "MIL-HDBK-1797")

@@ -33,7 +33,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from perch_gym.params import TurbulenceParams
-from perch_gym.validation import check_number
+from perch_gym.util.validation import check_number
 
 DECAY_CONSTANT = 5.8  # B, U_c / U0 = B D / x in the developed round jet (HCG 1994 via Pope 2000)
 SPREADING_RATE = 0.094  # S, half-width r_1/2 = S x (same source)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perch_gym.validation import check_number, check_vector3
+from perch_gym.util.validation import check_number, check_vector3
 
 MAX_GUST_M_S = 50.0  # m/s per world axis
 

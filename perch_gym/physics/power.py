@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from perch_gym._jit import jit
 from perch_gym.params import GRAVITY, PowerParams, RotorParams
+from perch_gym.util.jit import jit
 
 
 def _shaft_power(omega: float, torque_coeff: float) -> float:

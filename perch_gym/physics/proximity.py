@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from perch_gym._jit import jit
+from perch_gym.util.jit import jit
 
 
 @jit

@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from perch_gym._jit import jit
 from perch_gym.params import TurbulenceParams
 from perch_gym.physics.dryden import DrydenTurbulence
 from perch_gym.physics.gusts import Gust
+from perch_gym.util.jit import jit
 
 BLOCK_STEPS = 512  # wind values made at a time (5.12 s at the 10 ms control period)
 

@@ -44,13 +44,18 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.control import ACTION_MOTORS
-from perch_gym.frames import plane_quaternion
 from perch_gym.params import PLAUSIBLE_RANGES, VehicleParams, apply_overrides
 from perch_gym.physics import rotor as rotor_model
 from perch_gym.sim import QuadSim
-from perch_gym.validation import UsageError
+from perch_gym.sim.frames import plane_quaternion
+from perch_gym.util.atomic_files import (
+    markdown_table,
+    save_figure_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
+from perch_gym.util.validation import UsageError
 
 STEP_FRACTION = 0.01  # throttle search: step down by 1% of the hover command ...
 DWELL_S = 1.5  # ... every 1.5 s

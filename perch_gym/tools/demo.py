@@ -14,10 +14,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
+from perch_gym.control.hover import HoverController
 from perch_gym.envs.observation import OBS_SLICES
 from perch_gym.envs.task import TaskConfig
-from perch_gym.hover import HoverController
+from perch_gym.util.atomic_files import (
+    markdown_table,
+    save_figure_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 
 def demo_steps(seconds: float, control_dt: float = TaskConfig.control_dt) -> int:

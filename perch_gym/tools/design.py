@@ -30,10 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
-from perch_gym.frames import plane_quaternion
 from perch_gym.params import PLAUSIBLE_RANGES, VehicleParams, apply_overrides
+from perch_gym.sim.frames import plane_quaternion
 from perch_gym.tools import calibration
+from perch_gym.util.atomic_files import (
+    markdown_table,
+    save_figure_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 GAP_RANGE_MM = (5.0, 50.0)  # the vehicle's guard_gap_m override range, mm
 TOUCH_SPEED_RANGE = (0.1, 3.0)  # m/s
@@ -130,7 +135,13 @@ def best_gaps(points: list[DesignPoint]) -> dict[float, float]:
 def table(points: list[DesignPoint]) -> str:
     """The records as a Markdown table."""
     headers = [
-        "gap (mm)", "incline (deg)", "T_min", "perch power (W)", "hover power (W)", "saving", "held",
+        "gap (mm)",
+        "incline (deg)",
+        "T_min",
+        "perch power (W)",
+        "hover power (W)",
+        "saving",
+        "held",
         f"clearance at a touch (mm; a prop needs {PROP_CLEARANCE_MM:g})",
     ]
     rows = [

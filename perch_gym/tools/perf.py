@@ -20,10 +20,15 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from perch_gym.atomic_files import markdown_table, save_figure_atomic, write_json_atomic, write_text_atomic
 from perch_gym.control import ACTION_RATES, ACTION_TYPES
 from perch_gym.envs.task import TaskConfig
 from perch_gym.params import GRAVITY
+from perch_gym.util.atomic_files import (
+    markdown_table,
+    save_figure_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 # Actions that keep the vehicle near hover under the ceiling for a long time,
 # so the timing is of flight, not of resets.
@@ -179,13 +184,13 @@ def _vector_throughput(envs: Any, num_envs: int, n_steps: int) -> float:
 def batched_rate(
     num_envs: int, num_threads: int, n_steps: int, repeats: int, loop: str | None = None
 ) -> float:
-    """Total env steps/s of :class:`perch_gym.vector.PerchVectorEnv` in 2 s episodes (resets included).
+    """Total env steps/s of :class:`perch_gym.envs.vector.PerchVectorEnv` in 2 s episodes (resets included).
 
     The same hover actions and the same 2 s restarts as the single env's
     figures, so that both are timed in free flight. ``loop``: the compiled
     loop to time (default: the env's own choice for ``num_threads``).
     """
-    from perch_gym.vector import PerchVectorEnv
+    from perch_gym.envs.vector import PerchVectorEnv
 
     envs = PerchVectorEnv(
         num_envs=num_envs,
@@ -359,7 +364,11 @@ def perf_table(results: dict[str, Any]) -> str:
     ppo = results.get("ppo_8_envs_steps_per_s")
     if ppo:
         rows = [
-            ["perch_gym.sb3.make_perch_vec_env (batched)", ppo["batched"], ppo["batched"] / ppo["dummy"]],
+            [
+                "perch_gym.sb3.make_perch_vec_env (batched)",
+                ppo["batched"],
+                ppo["batched"] / ppo["dummy"],
+            ],
             ["SB3 DummyVecEnv of 8 PerchEnv", ppo["dummy"], 1.0],
         ]
         table += "\nPPO training, 8 envs, attitude actions, randomize=True (env steps/s)\n\n"

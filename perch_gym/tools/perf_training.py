@@ -114,8 +114,8 @@ def _learner_rate(algo: str, threads: list[int], steps: int) -> float:
     import torch
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from perch_gym.hyperparams import load_hyperparams
     from perch_gym.sb3 import make_perch_vec_env
+    from perch_gym.sb3.hyperparams import load_hyperparams
 
     torch.set_num_threads(threads[0])
     hyperparams = load_hyperparams("ppo", ENV_ID) if algo == "ppo" else dict(OFF_POLICY)
@@ -129,9 +129,9 @@ def _learner_rate(algo: str, threads: list[int], steps: int) -> float:
 
 
 def _model(algo: str, hyperparams: dict[str, Any], venv: Any) -> Any:
-    from perch_gym.hyperparams import algorithm_kwargs
-    from perch_gym.sb3_zip import algorithm_class
-    from perch_gym.sbx_zip import SBX_ALGORITHMS, build_sbx_model
+    from perch_gym.sb3.hyperparams import algorithm_kwargs
+    from perch_gym.sb3.sb3_zip import algorithm_class
+    from perch_gym.sb3.sbx_zip import SBX_ALGORITHMS, build_sbx_model
 
     if algo in SBX_ALGORITHMS:
         return build_sbx_model(algo, hyperparams, venv, seed=0)
@@ -217,7 +217,7 @@ def ratios(rates: dict[str, Any]) -> dict[str, float]:
 
 def training_table(result: dict[str, Any]) -> str:
     """The Markdown section of ``perf --training``."""
-    from perch_gym.atomic_files import markdown_table
+    from perch_gym.util.atomic_files import markdown_table
 
     rows = [[name, ", ".join(f"{v:,.0f}" for v in rate) if isinstance(rate, list) else rate]
             for name, rate in result["rates"].items()]  # fmt: skip

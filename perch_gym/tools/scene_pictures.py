@@ -7,8 +7,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from perch_gym.atomic_files import save_figure_atomic
-from perch_gym.frames import plane_quaternion
+from perch_gym.sim.frames import plane_quaternion
+from perch_gym.util.atomic_files import save_figure_atomic
 
 _SCENES = {"ceiling": 0.0, "wall": 90.0, "ground": 180.0}
 

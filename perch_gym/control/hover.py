@@ -1,7 +1,7 @@
 """A scripted position-hold policy that drives the perching envs from their observations.
 
 :class:`HoverController` turns a plane-frame position error into a ``rates``
-action through the cascade's outer loops (:class:`perch_gym.cascade.CascadeController`,
+action through the cascade's outer loops (:class:`perch_gym.control.cascade.CascadeController`,
 shared with the scripted perching pipeline), and speaks SB3's
 ``predict`` so that anything that evaluates a trained model evaluates it too.
 """
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from perch_gym.cascade import CascadeController
 from perch_gym.control import ControllerGains
+from perch_gym.control.cascade import CascadeController
 from perch_gym.envs.observation import OBS_SIZE, OBS_SLICES
-from perch_gym.frames import up_in_plane_from
 from perch_gym.params import GRAVITY
+from perch_gym.sim.frames import up_in_plane_from
 
 
 def plane_vectors(row: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

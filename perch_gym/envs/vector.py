@@ -4,7 +4,7 @@ Each vehicle is a full :class:`~perch_gym.envs.perch.PerchEnv` (its own
 MjModel and MjData, plane, parameters and random generator), used as it is for
 ``reset``. A step does not go through the N envs: one compiled, multi-threaded
 call (numba ``prange``, ``nogil``) runs, for every vehicle, the same kernel
-(:func:`perch_gym.kernel.control_step`), the same task verdict
+(:func:`perch_gym.sim.kernel.control_step`), the same task verdict
 (:func:`perch_gym.envs.task.evaluate_step`) and the same observation assembly
 (:func:`perch_gym.envs.observation.fill_observation`) as the single env.
 Python touches a vehicle only when its episode ends and it is reset. A
@@ -33,14 +33,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from perch_gym import control, kernel
-from perch_gym._jit import COMPILED, jit, jit_parallel, mujoco_handles, prange, records
+from perch_gym import control
 from perch_gym.envs import task
 from perch_gym.envs.info import verdict
 from perch_gym.envs.observation import OBS_LIMITS, OBS_SIZE, fill_observation
 from perch_gym.envs.perch import PerchEnv
 from perch_gym.envs.task import REWARD_TERMS
-from perch_gym.sim import log_divergence
+from perch_gym.sim import kernel, log_divergence
+from perch_gym.util.jit import COMPILED, jit, jit_parallel, mujoco_handles, prange, records
 
 # Per-vehicle flags written by the compiled step.
 _CRASHED, _PERCHED, _TRUNCATED, _ERROR = range(4)
@@ -119,11 +119,11 @@ def _step_all_serial(  # the kernel's groups, then the task's, the parked mask, 
     """Step every vehicle not ``parked`` one control period: physics, task verdict, observation.
 
     ``handles``, ``layout``, ``constants``, ``carried`` and ``buffers`` are
-    :func:`perch_gym.kernel.control_step`'s groups, one entry per vehicle
+    :func:`perch_gym.sim.kernel.control_step`'s groups, one entry per vehicle
     (``layout`` shared); ``scoring`` and ``episode`` are the task's inputs and
     per-vehicle results, in the orders unpacked in :func:`_step_vehicle`
     (built by :meth:`PerchVectorEnv._allocate`). The buffers (one typed list
-    each, in :func:`perch_gym.kernel.data_buffers`' order) come last and one by
+    each, in :func:`perch_gym.sim.kernel.data_buffers`' order) come last and one by
     one: numba dispatches a tuple of typed lists, star arguments included, some
     100 us slower than the lists themselves (measured, 2026-12-16).
     """
@@ -155,7 +155,7 @@ class PerchVectorEnv(gym.vector.VectorEnv):
     Args:
         num_envs: number of vehicles.
         num_threads: threads for the step (default 1: one thread holds its speed when the other
-            cores are busy, where all of them fall to half; see :mod:`perch_gym.threads`).
+            cores are busy, where all of them fall to half; see :mod:`perch_gym.util.threads`).
         inclines_deg: one ``incline_deg`` per vehicle (default: the shared one); the
             board's incline changes only where it stands, not the scene or the task rules.
         **kwargs: the :class:`PerchEnv` arguments, shared by every vehicle.

@@ -93,7 +93,7 @@ def _spaces_only() -> Any:
     """A stand-in env with perch_gym's spaces, to build a model that is only to act."""
     import gymnasium as gym
 
-    from perch_gym.hyperparams import perch_spaces
+    from perch_gym.sb3.hyperparams import perch_spaces
 
     class SpacesOnly(gym.Env):
         observation_space, action_space = perch_spaces()
@@ -103,7 +103,7 @@ def _spaces_only() -> Any:
 
 def build_sbx_model(algo: str, hyperparams: dict[str, Any], env: Any = None, seed: int | None = None) -> Any:
     """A new SBX model of ``algo`` with the run's hyperparameters (rl-zoo3 format) on ``env``."""
-    from perch_gym.hyperparams import algorithm_kwargs
+    from perch_gym.sb3.hyperparams import algorithm_kwargs
 
     env = env if env is not None else _spaces_only()
     kwargs = algorithm_kwargs(algo, hyperparams, env.action_space.shape[0])

@@ -3,7 +3,7 @@
 Owns MjModel/MjData, the rotor/ESC state and the target board (a mocap body
 posed by :meth:`QuadSim.set_plane`, so nothing is recompiled at reset). One
 call of :meth:`QuadSim.step` advances one control period through the compiled
-kernel (:mod:`perch_gym.kernel`); contact classification and pad forces are in
+kernel (:mod:`perch_gym.sim.kernel`); contact classification and pad forces are in
 :mod:`perch_gym.physics.contact`. Knows nothing of rewards.
 """
 
@@ -15,13 +15,14 @@ import math
 import mujoco
 import numpy as np
 
-from perch_gym import control, kernel
-from perch_gym._jit import mujoco_handles
-from perch_gym.frames import plane_quaternion, plane_rotation
+from perch_gym import control
 from perch_gym.params import ASSETS_DIR, VEHICLE_BODY, VehicleParams
 from perch_gym.physics import contact
 from perch_gym.physics import power as power_model
 from perch_gym.physics.contact import ContactState
+from perch_gym.sim import kernel
+from perch_gym.sim.frames import plane_quaternion, plane_rotation
+from perch_gym.util.jit import mujoco_handles
 
 SCENE_PATH = ASSETS_DIR / "scene.xml"
 BOARD = "board"  # body and geom name of the target board in scene.xml
@@ -437,11 +438,11 @@ class QuadSim:
         )
 
     def kernel_constants(self) -> tuple:
-        """The vehicle's constants for the kernel (:func:`~perch_gym.kernel.vehicle_constants`)."""
+        """The vehicle's constants for the kernel (:func:`~perch_gym.sim.kernel.vehicle_constants`)."""
         return kernel.vehicle_constants(self._cfg, self._gains, self.inertia, self._mixer_inv)
 
     def kernel_state(self) -> tuple:
-        """What the kernel carries between control steps (:func:`~perch_gym.kernel.vehicle_state`)."""
+        """What the kernel carries between control steps (:func:`~perch_gym.sim.kernel.vehicle_state`)."""
         return kernel.vehicle_state(self.rotor_state, self._status)
 
     def plane_state_vector(self) -> np.ndarray:

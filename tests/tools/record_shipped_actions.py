@@ -3,11 +3,11 @@
 Run once, before the loader changed, with the loader of commit 64d0f0d (which
 unpickled ``<stem>.vecnormalize.pkl``)::
 
-    MUJOCO_GL=egl python tests/data/record_shipped_actions.py
+    MUJOCO_GL=egl python tests/tools/record_shipped_actions.py
 
 It flies each shipped policy from seeds 0..2 on its card's env and keeps every
 10th observation and the deterministic action the policy took there, into
-``shipped_actions.npz`` beside this file. The test then asks today's loader for
+``tests/data/shipped_actions.npz``. The test then asks today's loader for
 the actions on the same observations and wants them bit for bit.
 ``ppo-scratch_PerchWall-v0``, shipped later, was recorded the same way from
 its training run's own files (SB3's ``PPO.load`` and the run's pickled
@@ -55,7 +55,7 @@ def main() -> None:
         observations, actions = record(name)
         arrays[f"{name}/observations"], arrays[f"{name}/actions"] = observations, actions
         print(f"{name}: {len(observations)} observations")
-    np.savez_compressed(Path(__file__).with_name("shipped_actions.npz"), **arrays)
+    np.savez_compressed(Path(__file__).parents[1] / "data" / "shipped_actions.npz", **arrays)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Stable-Baselines3 over the batched env: :class:`PerchVecEnv` and :func:`make_perch_vec_env`.
 
-SB3's ``VecEnv`` contract on top of :class:`perch_gym.vector.PerchVectorEnv`:
+SB3's ``VecEnv`` contract on top of :class:`perch_gym.envs.vector.PerchVectorEnv`:
 ``dones`` = terminated or truncated, a list of per-vehicle info dicts with
 ``terminal_observation`` and ``TimeLimit.truncated`` where an episode ended
 (the vector env autoresets in the same step), ``seed`` applied at the next
@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from perch_gym.vector import PerchVectorEnv
+from perch_gym.envs.vector import PerchVectorEnv
 
 
 class PerchVecEnv(VecEnv):

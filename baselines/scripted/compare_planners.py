@@ -4,14 +4,14 @@ Each version's planner files are taken from git (``git show``) into a scratch
 folder as a package of its own name, so that all versions import side by side.
 Worker processes, one version each, are alternated round by round, so a busy
 moment of the machine hurts every version alike. Each worker plans the
-paper's three cases (``perch_gym.baselines.benchmark.planning_report``) cold and
+paper's three cases (``perch_gym.baselines.scripted.planning_report``) cold and
 warm, as ``perch-gym perf`` does, and with ``--scripted`` also the problems the
 scripted policy solves in its nominal episodes (versions that have their
 terms). Prints Markdown tables: medians, iterations and the plans' quality.
 
 Usage (from the repository root)::
 
-    python docs/plan/time_planners.py --versions c76d0ab HEAD --rounds 3 --repeats 10 --scripted
+    python baselines/scripted/compare_planners.py --versions c76d0ab HEAD --rounds 3 --repeats 10 --scripted
 
 ``--one-blas-thread`` starts every worker with ``OPENBLAS_NUM_THREADS=1``, so
 that the versions differ in their code alone.
@@ -136,11 +136,8 @@ def worker(package: str, repeats: int, scripted: list[dict] | None) -> dict:
 
 def capture_scripted() -> list[dict]:
     """The problems the working tree's scripted policy plans in nominal episodes (first plan each)."""
-    import gymnasium as gym
-
-    import perch_gym  # noqa: F401  (registers the envs)
-    from perch_gym.baselines.benchmark.episodes import run_nominal
-    from perch_gym.baselines.scripted import ScriptedPerchPolicy
+    from perch_gym.baselines.benchmark.flights import nominal_episode
+    from perch_gym.baselines.benchmark.tasks import SCRIPTED_SOURCE
     from perch_gym.baselines.scripted import policy as policy_module
 
     captured: list[dict] = []
@@ -161,9 +158,7 @@ def capture_scripted() -> list[dict]:
     policy_module.plan_perch = recording
     try:
         for incline in _SCRIPTED_INCLINES:
-            env = gym.make("perch_gym/Perch-v0", incline_deg=incline)
-            run_nominal(env, ScriptedPerchPolicy(env), 0)
-            env.close()
+            nominal_episode(SCRIPTED_SOURCE, 0, incline)
     finally:
         policy_module.plan_perch = original
     return captured

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perch_gym._jit import jit
 from perch_gym.physics.rotor import command_for_fraction
+from perch_gym.util.jit import jit
 
 ACTION_TYPES = ("rates", "attitude", "motors")
 # The index of each action type in ACTION_TYPES: what the compiled kernel reads.
@@ -40,6 +40,7 @@ def action_index(action_type: str) -> int:
     if action_type not in ACTION_TYPES:
         raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
     return ACTION_TYPES.index(action_type)
+
 
 # Layout of ControllerGains.as_array(), the ``gains`` that inner_loop reads:
 # its one source. Plain ints, so numba compiles them in as constants.

@@ -21,10 +21,10 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from perch_gym.hyperparams import perch_spaces
-from perch_gym.sbx_zip import SBX_ALGORITHMS, is_sbx_zip, load_sbx_model, sbx_algorithm, sbx_class
+from perch_gym.sb3.hyperparams import perch_spaces
+from perch_gym.sb3.sbx_zip import SBX_ALGORITHMS, is_sbx_zip, load_sbx_model, sbx_algorithm, sbx_class
 
-# TQC and RecurrentPPO: sb3-contrib's; sbx_*: SBX's, in JAX (perch_gym.sbx_zip; the train
+# TQC and RecurrentPPO: sb3-contrib's; sbx_*: SBX's, in JAX (perch_gym.sb3.sbx_zip; the train
 # extra installs both).
 SB3_ALGORITHMS = ("ppo", "sac", "td3", "tqc", "recurrentppo")
 ALGORITHMS = SB3_ALGORITHMS + tuple(SBX_ALGORITHMS)
@@ -252,7 +252,7 @@ def _target_entropy(path: Path | str, hyperparams: dict[str, Any], n_actions: in
 
 def _from_hyperparams(path: Path | str, algo: str, hyperparams: dict[str, Any], key: str) -> Any:
     """``train_freq``, ``action_noise`` or ``policy_kwargs`` as the training CLI builds them."""
-    from perch_gym.hyperparams import algorithm_kwargs
+    from perch_gym.sb3.hyperparams import algorithm_kwargs
 
     if key == "train_freq":
         value = hyperparams.get("train_freq", 1)  # SB3's default for SAC and TD3
@@ -281,7 +281,7 @@ def load_model(
     """The SB3 model in ``path``, its class read from the zip, nothing in it unpickled.
 
     Args:
-        path: an SB3 ``.zip``, or perch_gym's zip of an SBX model (:mod:`perch_gym.sbx_zip`).
+        path: an SB3 ``.zip``, or perch_gym's zip of an SBX model (:mod:`perch_gym.sb3.sbx_zip`).
         algorithm: the algorithm the caller expects (one of :data:`ALGORITHMS`); the zip must hold it.
         env: SB3's ``env`` argument (to train on).
         device: torch device.
@@ -290,7 +290,7 @@ def load_model(
         allow_pickle: let SB3 unpickle the zip's entries (only for files the user made).
         history: observations the model reads side by side (its card's ``history``).
         observation_space: what the model reads, where it is not perch_gym's observation (a
-            residual policy's correction network: :func:`perch_gym.residual.residual_observation_space`).
+            residual policy's correction network: :func:`perch_gym.sb3.residual.residual_observation_space`).
 
     Raises:
         ValueError: naming the file: not an SB3 zip, none of :data:`ALGORITHMS`, another algorithm than

@@ -18,13 +18,13 @@ import mujoco
 import numpy as np
 
 from perch_gym import control
-from perch_gym._jit import jit, mj_step1, mj_step2, records
 from perch_gym.params import VehicleParams
 from perch_gym.physics import power as power_model
 from perch_gym.physics.contact import classify_contacts, set_adhesive_friction
 from perch_gym.physics.proximity import rotor_gain
 from perch_gym.physics.rotor import reaction_torque, step_speed, target_speed, thrust
 from perch_gym.physics.wind import drag_force
+from perch_gym.util.jit import jit, mj_step1, mj_step2, records
 
 # The vehicle constants the kernel reads, one record per vehicle.
 KERNEL_CONFIG = np.dtype(
@@ -274,7 +274,7 @@ def drive_rotors(cfg, commands, sensordata, range_up, range_down, rotor_state, c
 def control_step(handles, layout, buffers, constants, state, action_type, action, plane_rot, out):
     """Advance one control period (``n_substeps`` physics steps) with the vehicle physics in the loop.
 
-    ``handles`` are :func:`perch_gym._jit.mujoco_handles`; ``layout``,
+    ``handles`` are :func:`perch_gym.util.jit.mujoco_handles`; ``layout``,
     ``buffers``, ``constants`` and ``state`` the tuples built by
     :func:`model_layout`, :func:`data_buffers`, :func:`vehicle_constants` and
     :func:`vehicle_state`; ``action_type`` a ``control.ACTION_*`` index;

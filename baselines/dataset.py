@@ -49,8 +49,8 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import remove_abandoned_staging, staging_folder
-from perch_gym.validation import check_number
+from perch_gym.util.atomic_files import remove_abandoned_staging, staging_folder
+from perch_gym.util.validation import check_number
 
 # The folder an export writes into before its dataset is moved into place: <prefix><pid>-<random>.
 STAGING = ".perch_gym-staging-"
@@ -66,9 +66,7 @@ MAX_SEED = 10_000
 SEED_BASE = 2_000_000
 FLUSH_EVERY = 100  # episodes held in memory before they are written
 ALGORITHM_NAME = "perch_gym scripted pipeline (MINCO trajectory, MPC on OSQP, throttle search)"
-CODE_REFERENCE = (
-    "perch_gym {version}: modules perch_gym.baselines.benchmark.dataset and perch_gym.baselines.scripted"
-)
+CODE_REFERENCE = "perch_gym {version}: modules perch_gym.baselines.dataset and perch_gym.baselines.scripted"
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,8 @@ import numpy as np
 
 from perch_gym.control import ControllerGains, choose_thrust_attitude, rates_from_attitude
 from perch_gym.envs.observation import OBS_SLICES
-from perch_gym.frames import rotate_about
 from perch_gym.params import GRAVITY
+from perch_gym.sim.frames import rotate_about
 
 CASCADE_ACTION_TYPES = ("rates", "attitude")
 _ROTOR = OBS_SLICES["rotor_speed"]

@@ -16,7 +16,7 @@ import os
 import sys
 from typing import Any, NamedTuple
 
-from perch_gym.validation import UsageError
+from perch_gym.util.validation import UsageError
 
 # The flags that hold XLA's CPU backend to one thread; read once, when JAX starts its backend.
 _XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from perch_gym.atomic_files import write_bytes_atomic
-from perch_gym.validation import check_number
+from perch_gym.util.atomic_files import write_bytes_atomic
+from perch_gym.util.validation import check_number
 
 SUFFIX = ".vecnormalize.npz"
 LEGACY_SUFFIX = ".vecnormalize.pkl"

@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perch_gym.cascade import CascadeController
 from perch_gym.control import ControllerGains
+from perch_gym.control.cascade import CascadeController
+from perch_gym.control.hover import plane_vectors
 from perch_gym.envs.observation import OBS_SIZE
-from perch_gym.hover import plane_vectors
 from perch_gym.params import GRAVITY
-from perch_gym.validation import check_number
+from perch_gym.util.validation import check_number
 
 
 @dataclass(frozen=True)

@@ -179,20 +179,15 @@ def mpc_timings(
         ``{"cycles", "median_ms", "p99_ms", "max_ms", "infeasible_cycles"}``.
 
     """
-    import gymnasium as gym
-
-    from perch_gym.baselines.benchmark.episodes import run_nominal
-    from perch_gym.baselines.scripted import ScriptedPerchPolicy
+    from perch_gym.baselines.benchmark.flights import nominal_episode
+    from perch_gym.baselines.benchmark.tasks import SCRIPTED_SOURCE
 
     times, infeasible = [], 0
     for incline in inclines:
-        env = gym.make("perch_gym/Perch-v0", incline_deg=incline)
-        policy = ScriptedPerchPolicy(env)
-        run_nominal(env, policy, seed)
+        _, policy, _ = nominal_episode(SCRIPTED_SOURCE, seed, incline)
         cycles = [d for d in policy.diagnostics if "mpc_solve_time_s" in d]
         times += [d["mpc_solve_time_s"] for d in cycles]
         infeasible += sum(not d["mpc_feasible"] for d in cycles)
-        env.close()
     ms = 1000.0 * np.asarray(times)
     return {
         "cycles": int(ms.size),
