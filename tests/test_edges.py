@@ -40,7 +40,7 @@ def test_result_files_get_the_mode_of_any_new_file_of_the_user(tmp_path, umask, 
 
 
 @pytest.mark.parametrize("randomize", [False, True])
-def test_start_distance_accepts_exactly_the_range_it_states(randomize):
+def test_start_distance_accepts_exactly_the_range_it_states(randomize, make_env):
     doc = PerchEnv.__doc__
     assert (
         "| `start_distance` | float | `1.0` | start from the board centre along plane -z, m, in [0.335, 2.5]"
@@ -60,15 +60,15 @@ def test_start_distance_accepts_exactly_the_range_it_states(randomize):
         for incline, least in ((0.0, ceiling), (90.0, wall), (180.0, ground))
     ]
     for env_id, kwargs, stated in cases:
-        env = gym.make(env_id, randomize=randomize, **kwargs).unwrapped
+        env = make_env(env_id, randomize=randomize, **kwargs).unwrapped
         assert stated == pytest.approx(env.min_start_distance(), abs=1e-3)
         stated = math.ceil(env.min_start_distance() * 1000.0) / 1000.0
-        gym.make(env_id, randomize=randomize, start_distance=stated, **kwargs)
-        gym.make(env_id, randomize=randomize, start_distance=2.5, **kwargs)
+        make_env(env_id, randomize=randomize, start_distance=stated, **kwargs)
+        make_env(env_id, randomize=randomize, start_distance=2.5, **kwargs)
         with pytest.raises(ValueError, match=rf"start_distance must be in \[{stated:.3f}, 2.5\] m here"):
-            gym.make(env_id, randomize=randomize, start_distance=stated - 0.002, **kwargs)
+            make_env(env_id, randomize=randomize, start_distance=stated - 0.002, **kwargs)
     with pytest.raises(ValueError, match=r"start_distance must be in \[0.0, 2.5\]"):
-        gym.make("perch_gym/Perch-v0", start_distance=2.6)
+        make_env("perch_gym/Perch-v0", start_distance=2.6)
 
 
 @pytest.mark.parametrize(
@@ -108,12 +108,13 @@ def test_a_refused_value_prints_its_message_and_exits_2_without_a_traceback(tmp_
         ),
     ],
 )
-def test_an_env_argument_of_the_wrong_type_is_refused_naming_it(kwargs, match):
+def test_an_env_argument_of_the_wrong_type_is_refused_naming_it(kwargs, match, make_env):
     with pytest.raises(ValueError, match=match):
-        gym.make("perch_gym/PerchCeiling-v0", **kwargs)
+        make_env("perch_gym/PerchCeiling-v0", **kwargs)
 
 
 def test_integral_sizes_and_collected_frames_are_still_accepted():
+    # gym.make itself under test: it turns "rgb_array_list" into a RenderCollection over "rgb_array".
     env = gym.make("perch_gym/PerchCeiling-v0", render_mode="rgb_array_list", width=64.0, height=48)
     assert (env.unwrapped.width, env.unwrapped.height) == (64, 48)
     assert type(env.unwrapped.width) is int and env.unwrapped.render_mode == "rgb_array"
@@ -121,22 +122,23 @@ def test_integral_sizes_and_collected_frames_are_still_accepted():
 
 
 @pytest.mark.parametrize("name, least", [("torque_to_thrust", 0.001), ("reverse_thrust_ratio", 0.1)])
-def test_vehicle_ranges_exclude_the_zero_that_divided_by_zero_and_their_least_value_flies(name, least):
+def test_vehicle_ranges_exclude_the_zero_that_divided_by_zero_and_their_least_value_flies(
+    name, least, make_env
+):
     # 0 was allowed and raised ZeroDivisionError: at construction (no shaft power to calibrate the
     # efficiency on) and at the first reversed step (no reverse thrust to allocate).
     import numpy as np
 
     with pytest.raises(ValueError, match=rf"vehicle\['{name}'\] must be in \[{least}, .*\], got 0.0"):
-        gym.make("perch_gym/PerchCeiling-v0", vehicle={name: 0.0})
-    env = gym.make("perch_gym/PerchCeiling-v0", vehicle={name: least})
+        make_env("perch_gym/PerchCeiling-v0", vehicle={name: 0.0})
+    env = make_env("perch_gym/PerchCeiling-v0", vehicle={name: least})
     env.reset(seed=0)
     for _ in range(20):  # a reversed collective: the case that divided by zero
         obs, *_ = env.step(np.array([-1.0, 0.0, 0.0, 0.0], dtype=np.float32))
     assert np.all(np.isfinite(obs))
-    env.close()
 
 
-def test_no_working_opengl_names_the_backend_and_the_fix(monkeypatch, capsys, tmp_path):
+def test_no_working_opengl_names_the_backend_and_the_fix(monkeypatch, capsys, tmp_path, make_env):
     import mujoco
 
     from perch_gym.cli import main
@@ -147,7 +149,7 @@ def test_no_working_opengl_names_the_backend_and_the_fix(monkeypatch, capsys, tm
 
     monkeypatch.setattr(mujoco, "Renderer", no_context)
     monkeypatch.setenv("MUJOCO_GL", "glfw")
-    env = gym.make("perch_gym/PerchCeiling-v0", render_mode="rgb_array")
+    env = make_env("perch_gym/PerchCeiling-v0", render_mode="rgb_array")
     env.reset(seed=0)
     with pytest.raises(RenderingUnavailable, match=r"MUJOCO_GL=glfw .*MUJOCO_GL=egl .*MUJOCO_GL=osmesa"):
         env.render()

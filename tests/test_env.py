@@ -158,7 +158,7 @@ def internal_arrays(env: gym.Env) -> list[np.ndarray]:
 def test_registered_ids_and_their_inclines():
     assert set(ENV_IDS) == {*FIXED_INCLINE_IDS, ANY_INCLINE}
     for env_id in ENV_IDS:
-        env = gym.make(env_id)
+        env = gym.make(env_id)  # gym.make itself under test: the registration, with no TimeLimit of its own
         assert not any(isinstance(w, gym.wrappers.TimeLimit) for w in _wrappers(env))  # the env truncates
         lo, hi = FIXED_INCLINE_IDS.get(env_id, 0.0), FIXED_INCLINE_IDS.get(env_id, 180.0)
         inclines = {env.reset(seed=seed)[1]["incline_deg"] for seed in range(8)}

@@ -2,7 +2,6 @@
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -25,18 +24,18 @@ def winds(env, steps, seed, action=HOVER):
     return np.array(out)
 
 
-def test_steady_wind_is_reported_every_step_and_follows_set_wind():
-    env = gym.make(CEILING, wind_speed=3.0, wind_dir_deg=30.0)
+def test_steady_wind_is_reported_every_step_and_follows_set_wind(make_env):
+    env = make_env(CEILING, wind_speed=3.0, wind_dir_deg=30.0)
     np.testing.assert_array_equal(winds(env, 20, seed=0), np.tile(wind_vector(3.0, 30.0), (21, 1)))
     env.unwrapped.sim.set_wind(np.array([0.0, -2.0, 0.5]))  # as the gust tests do by hand
     _, _, _, _, info = env.step(HOVER)
     np.testing.assert_array_equal(info["wind_m_s"], [0.0, -2.0, 0.5])
 
 
-def test_zero_intensity_dryden_is_the_steady_env_to_the_bit():
+def test_zero_intensity_dryden_is_the_steady_env_to_the_bit(make_env):
     """The turbulence's generator is spawned: the env's own draws and the episode are untouched."""
-    steady = gym.make(ANY_INCLINE, wind_speed=4.0, randomize=True)
-    still = gym.make(
+    steady = make_env(ANY_INCLINE, wind_speed=4.0, randomize=True)
+    still = make_env(
         ANY_INCLINE, wind_speed=4.0, randomize=True, turbulence="dryden", turbulence_intensity=0.0
     )
     rng = np.random.default_rng(2)
@@ -53,21 +52,21 @@ def test_zero_intensity_dryden_is_the_steady_env_to_the_bit():
             np.testing.assert_array_equal(info_a["wind_m_s"], info_b["wind_m_s"])
 
 
-def test_same_seed_same_turbulence_and_the_same_start():
+def test_same_seed_same_turbulence_and_the_same_start(make_env):
     kwargs = dict(wind_speed=5.0, turbulence="dryden")
-    first = winds(gym.make(CEILING, **kwargs), 700, seed=3)  # past one block of values (512)
-    again = winds(gym.make(CEILING, **kwargs), 700, seed=3)
-    other = winds(gym.make(CEILING, **kwargs), 700, seed=4)
+    first = winds(make_env(CEILING, **kwargs), 700, seed=3)  # past one block of values (512)
+    again = winds(make_env(CEILING, **kwargs), 700, seed=3)
+    other = winds(make_env(CEILING, **kwargs), 700, seed=4)
     np.testing.assert_array_equal(first, again)
     assert np.abs(first - other).max() > 0.5
-    turbulent, steady = gym.make(CEILING, **kwargs), gym.make(CEILING, wind_speed=5.0)
+    turbulent, steady = make_env(CEILING, **kwargs), make_env(CEILING, wind_speed=5.0)
     np.testing.assert_array_equal(turbulent.reset(seed=9)[0], steady.reset(seed=9)[0])
 
 
 @pytest.mark.parametrize(("physics_dt", "control_dt"), [(0.002, 0.01), (0.001, 0.02)])
-def test_realised_sigma_through_the_env(physics_dt, control_dt):
+def test_realised_sigma_through_the_env(physics_dt, control_dt, make_env):
     speed, intensity, length = 5.0, 0.25, 1.0
-    env = gym.make(
+    env = make_env(
         CEILING,
         wind_speed=speed,
         wind_dir_deg=90.0,  # along world y
@@ -86,9 +85,9 @@ def test_realised_sigma_through_the_env(physics_dt, control_dt):
     np.testing.assert_allclose(wind[:, 2].std(), params.sigma_m_s[2], rtol=0.10)  # vertical
 
 
-def test_the_drag_follows_the_turbulent_wind():
+def test_the_drag_follows_the_turbulent_wind(make_env):
     """After each step, the body force is the drag of the wind that step held (the previous info's)."""
-    env = gym.make(
+    env = make_env(
         CEILING, wind_speed=6.0, turbulence="dryden", turbulence_intensity=0.3, turbulence_length_m=2.0
     )
     _, info = env.reset(seed=5)
@@ -110,7 +109,7 @@ def test_the_drag_follows_the_turbulent_wind():
     assert np.median(mean_errors) > 0.1  # the steady mean would not explain the force
 
 
-def test_turbulence_needs_a_mean_wind():
+def test_turbulence_needs_a_mean_wind(make_env):
     with pytest.raises(ValueError, match=r"wind_speed > 0"):
-        gym.make(CEILING, turbulence="dryden", wind_speed=0.0)
-    assert math.isfinite(gym.make(CEILING, turbulence="none", turbulence_intensity=0.5).reset(seed=0)[0][0])
+        make_env(CEILING, turbulence="dryden", wind_speed=0.0)
+    assert math.isfinite(make_env(CEILING, turbulence="none", turbulence_intensity=0.5).reset(seed=0)[0][0])

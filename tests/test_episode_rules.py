@@ -12,7 +12,6 @@ import subprocess
 import sys
 import warnings
 
-import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
@@ -87,8 +86,8 @@ def test_impact_limit_is_a_parameter(limit, crash, make_noiseless):
     assert info["impact_speed_m_s"] == pytest.approx(1.25, abs=0.03) and terminated is crash
 
 
-def test_body_contact_crashes():
-    env = gym.make(GROUND, action_type="motors", reset_noise_scale=0.0)
+def test_body_contact_crashes(make_env):
+    env = make_env(GROUND, action_type="motors", reset_noise_scale=0.0)
     env.reset(seed=0)
     sim = env.unwrapped.sim
     # Upright just above the ground board, rotors off: the battery side lands first.
@@ -101,8 +100,8 @@ def test_body_contact_crashes():
     assert terminated and info["crashed"] and not info["guard_contacts"].any()
 
 
-def test_pad_touching_the_floor_crashes():
-    env = gym.make(CEILING, action_type="motors", reset_noise_scale=0.0)
+def test_pad_touching_the_floor_crashes(make_env):
+    env = make_env(CEILING, action_type="motors", reset_noise_scale=0.0)
     env.reset(seed=0)
     sim = env.unwrapped.sim
     # Upside down just above the floor: the top-side pads land on the floor, not the board.
@@ -142,8 +141,8 @@ def test_gentle_perch_is_no_crash(make_noiseless):
 # -------------------------------------------------------------------- placement
 @pytest.mark.parametrize("randomize", [False, True])
 @pytest.mark.parametrize(("start_distance", "noise"), [(0.55, 1.0), (1.0, 10.0), (2.5, 10.0)])
-def test_start_and_board_above_the_floor_at_every_incline(start_distance, noise, randomize):
-    env = gym.make(ANY_INCLINE, start_distance=start_distance, randomize=randomize, reset_noise_scale=noise)
+def test_start_and_board_above_the_floor_at_every_incline(start_distance, noise, randomize, make_env):
+    env = make_env(ANY_INCLINE, start_distance=start_distance, randomize=randomize, reset_noise_scale=noise)
     sim = env.unwrapped.sim
     board = sim.board_geom_id
     # The corners of the board's surface: the collision box's face toward the free side (plane -z).
@@ -175,15 +174,15 @@ def test_start_and_board_above_the_floor_at_every_incline(start_distance, noise,
         ),
     ],
 )
-def test_placement_touching_the_board_or_under_the_floor_is_rejected(env_id, kwargs, message):
+def test_placement_touching_the_board_or_under_the_floor_is_rejected(env_id, kwargs, message, make_env):
     with pytest.raises(ValueError, match=message):
-        gym.make(env_id, **kwargs)
+        make_env(env_id, **kwargs)
 
 
 # ---------------------------------------------------------------- copy / pickle
 @pytest.mark.parametrize("clone", ["deepcopy", "pickle"])
-def test_copy_mid_episode_is_an_independent_working_env(clone):
-    env = gym.make(CEILING, action_type="rates", wind_speed=3.0)
+def test_copy_mid_episode_is_an_independent_working_env(clone, make_env):
+    env = make_env(CEILING, action_type="rates", wind_speed=3.0)
     env.reset(seed=3)
     roll = np.array([0.45, 0.5, 0.0, 0.0], dtype=np.float32)
     for _ in range(20):
@@ -280,8 +279,8 @@ EXTREME_VEHICLES = [
 
 
 @pytest.mark.parametrize("vehicle", EXTREME_VEHICLES, ids=lambda v: ",".join(v))
-def test_every_reward_term_stays_within_its_bound(vehicle):
-    env = gym.make(CEILING, action_type="motors", vehicle=vehicle)
+def test_every_reward_term_stays_within_its_bound(vehicle, make_env):
+    env = make_env(CEILING, action_type="motors", vehicle=vehicle)
     bounds = term_bounds(TaskConfig.control_dt)
     rng = np.random.default_rng(0)
     for episode in range(3):
@@ -341,11 +340,11 @@ print(repr(obs.tolist()))
 """
 
 
-def test_unlinkable_library_falls_back_to_the_interpreted_loop():
+def test_unlinkable_library_falls_back_to_the_interpreted_loop(make_env):
     result = subprocess.run([sys.executable, "-c", _FALLBACK], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     interpreted = np.array(eval(result.stdout.strip().splitlines()[-1]), dtype=np.float32)
-    env = gym.make(CEILING, action_type="attitude")
+    env = make_env(CEILING, action_type="attitude")
     env.reset(seed=0)
     for _ in range(3):
         obs, *_ = env.step(np.array([0.45, 0.1, 0.0, 0.0], dtype=np.float32))
@@ -354,20 +353,19 @@ def test_unlinkable_library_falls_back_to_the_interpreted_loop():
 
 # -------------------------------------------------------------- render settings
 @pytest.mark.parametrize(("control_dt", "fps"), [(0.01, 100), (0.02, 50)])
-def test_render_fps_matches_the_control_period(control_dt, fps):
-    env = gym.make(CEILING, control_dt=control_dt)
+def test_render_fps_matches_the_control_period(control_dt, fps, make_env):
+    env = make_env(CEILING, control_dt=control_dt)
     assert env.metadata["render_fps"] == fps == round(1 / env.unwrapped.dt)
 
 
-def test_render_larger_than_the_default_framebuffer():
-    env = gym.make(CEILING, render_mode="rgb_array", width=1600, height=1200)
+def test_render_larger_than_the_default_framebuffer(make_env):
+    env = make_env(CEILING, render_mode="rgb_array", width=1600, height=1200)
     env.reset(seed=0)
     assert env.render().shape == (1200, 1600, 3)
-    env.close()
 
 
-def test_gymnasium_mujoco_attributes():
-    env = gym.make(CEILING)
+def test_gymnasium_mujoco_attributes(make_env):
+    env = make_env(CEILING)
     inner = env.unwrapped
     assert inner.dt == TaskConfig.control_dt
     assert isinstance(inner.model, mujoco.MjModel) and isinstance(inner.data, mujoco.MjData)
@@ -406,9 +404,9 @@ def test_adhesive_friction_does_not_survive_reset(make_noiseless):
     ],
     ids=lambda v: repr(v) if isinstance(v, dict) else None,
 )
-def test_bad_values_name_the_parameter(kwargs, message):
+def test_bad_values_name_the_parameter(kwargs, message, make_env):
     with pytest.raises(ValueError, match=re.escape(message)):
-        gym.make(CEILING, **kwargs)
+        make_env(CEILING, **kwargs)
 
 
 def test_every_task_field_has_a_range():
@@ -461,8 +459,8 @@ def _fall(env, steps=25):
     return terminated, info
 
 
-def test_a_duct_rim_on_the_board_is_a_guard_contact_not_a_crash():
-    env = gym.make(GROUND, action_type="motors", reset_noise_scale=0.0)
+def test_a_duct_rim_on_the_board_is_a_guard_contact_not_a_crash(make_env):
+    env = make_env(GROUND, action_type="motors", reset_noise_scale=0.0)
     _tilted_drop(env, over_board=True, tilt_deg=40.0, gap_m=0.005, speed=0.3)
     terminated, info = _fall(env)
     # Touched at about sqrt(0.3^2 + 2 g 5 mm) = 0.45 m/s: rim first, then the pads; no crash.
@@ -470,16 +468,16 @@ def test_a_duct_rim_on_the_board_is_a_guard_contact_not_a_crash():
     assert info["impact_speed_m_s"] == pytest.approx(0.0) or info["impact_speed_m_s"] < LIMIT
 
 
-def test_a_hard_duct_first_impact_crashes_by_the_impact_rule():
-    env = gym.make(GROUND, action_type="motors", reset_noise_scale=0.0)
+def test_a_hard_duct_first_impact_crashes_by_the_impact_rule(make_env):
+    env = make_env(GROUND, action_type="motors", reset_noise_scale=0.0)
     _tilted_drop(env, over_board=True, tilt_deg=40.0, gap_m=0.003, speed=2.0)
     terminated, info = _fall(env, steps=1)
     assert terminated and info["crashed"]
     assert info["impact_speed_m_s"] == pytest.approx(2.0, abs=0.05)  # read at the rim's first touch
 
 
-def test_a_duct_on_anything_but_the_board_crashes():
-    env = gym.make(CEILING, action_type="motors", reset_noise_scale=0.0)
+def test_a_duct_on_anything_but_the_board_crashes(make_env):
+    env = make_env(CEILING, action_type="motors", reset_noise_scale=0.0)
     _tilted_drop(env, over_board=False, tilt_deg=40.0, gap_m=0.005, speed=0.3)
     terminated, info = _fall(env)
     assert terminated and info["crashed"] and not info["guard_contacts"].any()
