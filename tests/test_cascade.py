@@ -2,7 +2,6 @@
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -94,14 +93,13 @@ def test_the_attitude_action_turns_the_env_loop_at_the_rates_actions_rates():
     assert checked >= 10
 
 
-def test_hover_fraction_read_from_the_start_hover_matches_the_vehicle():
+def test_hover_fraction_read_from_the_start_hover_matches_the_vehicle(make_env):
     for vehicle in (None, {"mass_kg": 1.27}):
-        env = gym.make("perch_gym/PerchCeiling-v0", vehicle=vehicle)
+        env = make_env("perch_gym/PerchCeiling-v0", vehicle=vehicle)
         obs, _ = env.reset(seed=0)
         sim = env.unwrapped.sim
         expected = sim.mass_kg * GRAVITY / (4.0 * sim.params.rotor.max_thrust_n)  # thrust ~ speed^2
         assert hover_fraction_from_rotors(obs) == pytest.approx(expected, rel=1e-4)
-        env.close()
 
 
 def test_bad_arguments_name_the_parameter():

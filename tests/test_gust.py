@@ -2,7 +2,6 @@
 
 import dataclasses
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -21,8 +20,8 @@ def hover(turbulence, seed=0, seconds=5.0):
     return hover_gust_episode(seed, seconds, turbulence=turbulence)  # over the ceiling
 
 
-def test_the_gust_wind_is_the_mean_along_plane_x_with_the_requested_turbulence():
-    env = gym.make(CEILING, max_episode_seconds=300.0)
+def test_the_gust_wind_is_the_mean_along_plane_x_with_the_requested_turbulence(make_env):
+    env = make_env(CEILING, max_episode_seconds=300.0)
     env.reset(seed=1)
     winds = gust.gust_winds(env, 5.0, dataclasses.replace(TURBULENT, length_m=1.0))
     blown = np.array([next(winds) for _ in range(20_000)])  # 200 s of control steps: 1,000 times L / V
@@ -46,10 +45,10 @@ def test_a_turbulent_gust_moves_the_hovering_vehicle_more_and_is_seeded():
     assert excess > 0.5 * steady["rmse_m"]
 
 
-def test_the_steady_hover_gust_is_the_uniform_wind_set_once_under_the_px4_loops():
+def test_the_steady_hover_gust_is_the_uniform_wind_set_once_under_the_px4_loops(make_env):
     """turbulence=None is the steady wind set once; the hovering reference is PX4HoverController."""
     seconds = 5.0
-    env = gym.make(CEILING, max_episode_seconds=seconds + 1.0)
+    env = make_env(CEILING, max_episode_seconds=seconds + 1.0)
     obs, info = env.reset(seed=0)
     sim = env.unwrapped.sim
     controller = PX4HoverController(
@@ -64,10 +63,10 @@ def test_the_steady_hover_gust_is_the_uniform_wind_set_once_under_the_px4_loops(
     assert hover(None, seconds=seconds)["rmse_m"] == expected
 
 
-def test_the_default_gust_is_the_paper_fan_jet_at_1_m():
+def test_the_default_gust_is_the_paper_fan_jet_at_1_m(make_env):
     assert gust.GUST_SPEED_M_S == pytest.approx(5.0)  # the paper's 5 m/s at the vehicle
     assert gust.FAN_TURBULENCE == gust.PAPER_FAN.turbulence(1.0)
-    env = gym.make(CEILING, max_episode_seconds=40.0)
+    env = make_env(CEILING, max_episode_seconds=40.0)
     env.reset(seed=3)
     fan = gust.gust_winds(env, gust.GUST_SPEED_M_S, gust.FAN_TURBULENCE)
     blown = np.array([next(fan) for _ in range(40_000)])  # 400 s: 10,000 times L / V

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -68,8 +67,8 @@ def _fly(env, policy, seed: int) -> tuple[bool, float]:
 
 
 @pytest.mark.parametrize("incline", [0.0, 90.0])
-def test_the_timer_free_rule_holds_at_the_pipelines_power(incline):
-    env = gym.make("perch_gym/Perch-v0", incline_deg=incline, action_type="rates", randomize=True)
+def test_the_timer_free_rule_holds_at_the_pipelines_power(incline, make_env):
+    env = make_env("perch_gym/Perch-v0", incline_deg=incline, action_type="rates", randomize=True)
     expert = ScriptedPerchPolicy(env)
     fraction = held_fraction(env, expert, seed=3)
     expert.reset()
@@ -84,6 +83,6 @@ def test_the_timer_free_rule_holds_at_the_pipelines_power(incline):
     assert power == pytest.approx(pipeline_power, rel=0.03)  # the same throttle, no timers
 
 
-def test_the_ground_holds_with_the_rotors_off():
-    env = gym.make("perch_gym/PerchGround-v0", action_type="rates", randomize=True)
+def test_the_ground_holds_with_the_rotors_off(make_env):
+    env = make_env("perch_gym/PerchGround-v0", action_type="rates", randomize=True)
     assert held_fraction(env, ScriptedPerchPolicy(env), seed=3) == 0.0

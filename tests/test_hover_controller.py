@@ -1,6 +1,5 @@
 """HoverController speaks SB3's policy API: one observation or a batch, and evaluate_policy runs it."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -14,8 +13,8 @@ def controller_for(env, target=(0.0, 0.0, -1.0)):
     return HoverController(sim.mass_kg, sim.params.rotor.max_thrust_n, np.array(target))
 
 
-def test_predict_reads_the_observation_like_action():
-    env = gym.make("perch_gym/Perch-v0", incline_deg=45.0, action_type="rates")
+def test_predict_reads_the_observation_like_action(make_env):
+    env = make_env("perch_gym/Perch-v0", incline_deg=45.0, action_type="rates")
     obs, _ = env.reset(seed=2)
     controller = controller_for(env)
     action, state = controller.predict(obs)
@@ -29,11 +28,10 @@ def test_predict_reads_the_observation_like_action():
     assert action.dtype == np.float32 and action.shape == (4,) and state is None
     np.testing.assert_array_equal(action, expected)
     assert env.action_space.contains(action)
-    env.close()
 
 
-def test_predict_takes_a_batch_and_passes_state_through():
-    env = gym.make("perch_gym/Perch-v0", incline_deg=120.0, action_type="rates")
+def test_predict_takes_a_batch_and_passes_state_through(make_env):
+    env = make_env("perch_gym/Perch-v0", incline_deg=120.0, action_type="rates")
     rng = np.random.default_rng(0)
     batch = np.stack([env.reset(seed=s)[0] for s in range(3)])
     batch[1, OBS_SLICES["velocity"]] += rng.normal(0.0, 1.0, 3).astype(np.float32)
@@ -45,15 +43,14 @@ def test_predict_takes_a_batch_and_passes_state_through():
     assert not np.array_equal(actions[0], actions[1])
     with pytest.raises(ValueError, match="observation"):
         controller.predict(np.zeros(31, np.float32))
-    env.close()
 
 
-def test_evaluate_policy_runs_the_hover_controller():
+def test_evaluate_policy_runs_the_hover_controller(make_env):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    env = Monitor(gym.make("perch_gym/PerchCeiling-v0", action_type="rates", max_episode_seconds=1.0))
+    env = Monitor(make_env("perch_gym/PerchCeiling-v0", action_type="rates", max_episode_seconds=1.0))
     obs, _ = env.reset(seed=0)
     controller = controller_for(env, obs[OBS_SLICES["position"]])  # hold the start
     rewards, lengths = evaluate_policy(controller, env, n_eval_episodes=1, return_episode_rewards=True)

@@ -1,6 +1,5 @@
 """PX4HoverController: PX4's position loops hold a point against wind, as their equations say."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -14,9 +13,9 @@ from tests.helpers import CEILING
 XY_P, VEL_P, VEL_I, VEL_D = 0.95, 1.8, 0.4, 0.2
 
 
-def fly(seconds, wind, seed=0):
+def fly(make_env, seconds, wind, seed=0):
     """Hold the start point under a steady horizontal ``wind`` (m/s along world x); positions, env."""
-    env = gym.make(CEILING, max_episode_seconds=seconds + 1.0)
+    env = make_env(CEILING, max_episode_seconds=seconds + 1.0)
     obs, info = env.reset(seed=seed)
     controller = gust.hover_reference(env, np.array(info["position"]))
     env.unwrapped.sim.set_wind(np.array([wind, 0.0, 0.0]))
@@ -53,22 +52,22 @@ def test_the_defaults_are_px4s():
     assert (g.z_p, g.z_vel_p, g.z_vel_i, g.z_vel_d, g.derivative_cutoff_hz) == (1.0, 4.0, 2.0, 0.0, 5.0)
 
 
-def test_the_integrator_removes_the_steady_wind_offset():
-    positions, _ = fly(30.0, 3.0)
+def test_the_integrator_removes_the_steady_wind_offset(make_env):
+    positions, _ = fly(make_env, 30.0, 3.0)
     drift = positions - positions[0]
     assert np.abs(drift[:, 0]).max() > 0.02  # the gust pushed it first...
     assert np.linalg.norm(drift[-1]) < 0.005  # ...and the velocity integral took it back
 
 
-def test_the_steady_gust_rmse_matches_the_closed_loop_equations():
-    positions, env = fly(25.0, 5.0)
+def test_the_steady_gust_rmse_matches_the_closed_loop_equations(make_env):
+    positions, env = fly(make_env, 25.0, 5.0)
     rmse = float(np.sqrt(np.mean(np.sum((positions - positions.mean(axis=0)) ** 2, axis=1))))
     # about 53 mm: inside the paper's 60 mm +- 25%, where the stiffer PD hold gives 14 mm
     assert rmse == pytest.approx(closed_loop_rmse(env.unwrapped.sim.mass_kg, 5.0, 25.0), rel=0.05)
 
 
-def test_episode_start_clears_the_loops_state():
-    env = gym.make(CEILING)
+def test_episode_start_clears_the_loops_state(make_env):
+    env = make_env(CEILING)
     obs, info = env.reset(seed=0)
     controller = gust.hover_reference(env, np.array(info["position"]) + [0.3, 0.0, 0.0])
     first, _ = controller.predict(obs, None, np.array([True]))

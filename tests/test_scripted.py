@@ -1,6 +1,5 @@
 """The scripted pipeline end to end, one perch per paper case, and its policy interface."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -22,8 +21,8 @@ def sequence(values):
     return [v for i, v in enumerate(values) if i == 0 or values[i - 1] != v]
 
 
-def test_case_b_ceiling_perches_with_the_papers_throttle_search():
-    env = gym.make("perch_gym/PerchCeiling-v0", randomize=True)
+def test_case_b_ceiling_perches_with_the_papers_throttle_search(make_env):
+    env = make_env("perch_gym/PerchCeiling-v0", randomize=True)
     policy = ScriptedPerchPolicy(env)
     info = fly(env, policy, seed=11)
     assert info["is_success"] and not info["crashed"]
@@ -41,8 +40,8 @@ def test_case_b_ceiling_perches_with_the_papers_throttle_search():
     assert "plan_solve_time_s" in d[0]
 
 
-def test_case_a_wall_perches_and_holds_by_friction():
-    env = gym.make("perch_gym/PerchWall-v0")
+def test_case_a_wall_perches_and_holds_by_friction(make_env):
+    env = make_env("perch_gym/PerchWall-v0")
     policy = ScriptedPerchPolicy(env)
     info = fly(env, policy, seed=0)
     assert info["is_success"] and not info["crashed"]
@@ -58,11 +57,11 @@ def test_case_a_wall_perches_and_holds_by_friction():
     assert info["power_w"] < info["hover_power_w"]
 
 
-def test_case_a_past_the_vertical_flies_reversed_then_presses_in_with_positive_thrust():
+def test_case_a_past_the_vertical_flies_reversed_then_presses_in_with_positive_thrust(make_env):
     # 112 deg (randomised): the reversed-thrust plan ends 3 cm short, still moving in at 0.8-1.0 m/s
     # (the steep slopes' bounds) and at no more than the capped reversed thrust; the MPC then
     # flies positive thrust.
-    env = gym.make("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
+    env = make_env("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
     policy = ScriptedPerchPolicy(env)
     config = policy.config
     info = fly(env, policy, seed=3)
@@ -80,11 +79,11 @@ def test_case_a_past_the_vertical_flies_reversed_then_presses_in_with_positive_t
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_just_past_the_vertical_the_reversed_plan_arrives_fast_enough_to_touch(seed):
+def test_just_past_the_vertical_the_reversed_plan_arrives_fast_enough_to_touch(seed, make_env):
     # At 96 deg gravity pulls a stopped vehicle toward the board at only 0.1 g while it slides
     # down at g: plans ending at 0.4-0.6 m/s left a lagging vehicle short of the board, and
     # it fell along it (0 of 20 perched on seeds 5000-5019). Ending at 0.8-1.0 m/s, it touches.
-    env = gym.make("perch_gym/Perch-v0", incline_deg=96.0, randomize=True)
+    env = make_env("perch_gym/Perch-v0", incline_deg=96.0, randomize=True)
     policy = ScriptedPerchPolicy(env)
     config = policy.config
     info = fly(env, policy, seed=seed)
@@ -95,11 +94,11 @@ def test_just_past_the_vertical_the_reversed_plan_arrives_fast_enough_to_touch(s
     assert config.steep_min_normal_speed_m_s - 1e-6 <= normal <= config.steep_max_normal_speed_m_s + 1e-6
 
 
-def test_a_start_too_low_for_the_flip_climbs_first_and_perches():
+def test_a_start_too_low_for_the_flip_climbs_first_and_perches(make_env):
     # Seed 9106 at 96 deg starts 0.67 m over the floor; the flip and the reversed hover lose
     # 0.59-0.75 m, and this start reached the floor 0.67 s in before the climb. The climb's
     # test is the height over the board's lowest edge, which the floor is never above.
-    env = gym.make("perch_gym/Perch-v0", incline_deg=96.0, randomize=True)
+    env = make_env("perch_gym/Perch-v0", incline_deg=96.0, randomize=True)
     policy = ScriptedPerchPolicy(env)
     sim = env.unwrapped.sim
     obs, _ = env.reset(seed=9106)
@@ -120,11 +119,11 @@ def test_a_start_too_low_for_the_flip_climbs_first_and_perches():
     assert min(heights) > 0.1
 
 
-def test_the_brake_slows_a_fast_approach_to_the_arrival_limit_by_kinematics():
+def test_the_brake_slows_a_fast_approach_to_the_arrival_limit_by_kinematics(make_env):
     # 112 deg, reversed trajectory then positive MPC: the MPC cannot slow an approach, so the
     # brake's reversed thrust T must leave a normal acceleration (pull - T) that takes the
     # speed from v to the limit over the gap: limit^2 = v^2 + 2 (pull - T) gap.
-    env = gym.make("perch_gym/Perch-v0", incline_deg=112.0)
+    env = make_env("perch_gym/Perch-v0", incline_deg=112.0)
     policy = ScriptedPerchPolicy(env)
     obs, _ = env.reset(seed=0)
     policy.predict(obs)
@@ -142,11 +141,11 @@ def test_the_brake_slows_a_fast_approach_to_the_arrival_limit_by_kinematics():
     assert policy._braking_thrust(p, np.array([0.0, 0.0, -0.3])) is None  # moving away
 
 
-def test_a_vehicle_behind_its_reversed_plan_brakes_and_perches_at_112_degrees():
+def test_a_vehicle_behind_its_reversed_plan_brakes_and_perches_at_112_degrees(make_env):
     # Seed 9009: the plan's end finds the vehicle 25 cm out at 0.8 m/s; pressed on by gravity and
     # the MPC's least thrust it touched at 1.5 m/s (a crash) with the steep slopes' faster plan
     # ends and no arrival brake.
-    env = gym.make("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
+    env = make_env("perch_gym/Perch-v0", incline_deg=112.0, randomize=True)
     policy = ScriptedPerchPolicy(env)
     info = fly(env, policy, seed=9009)
     assert info["is_success"] and not info["crashed"]
@@ -154,8 +153,8 @@ def test_a_vehicle_behind_its_reversed_plan_brakes_and_perches_at_112_degrees():
     assert len(brake_steps) * policy.dt > policy.config.max_brake_seconds - 1e-9  # braked past the turn
 
 
-def test_case_c_ground_flips_lands_on_the_guards_and_stops_the_rotors():
-    env = gym.make("perch_gym/PerchGround-v0", randomize=True)
+def test_case_c_ground_flips_lands_on_the_guards_and_stops_the_rotors(make_env):
+    env = make_env("perch_gym/PerchGround-v0", randomize=True)
     policy = ScriptedPerchPolicy(env)
     info = fly(env, policy, seed=5)
     assert info["is_success"] and not info["crashed"]
@@ -166,41 +165,41 @@ def test_case_c_ground_flips_lands_on_the_guards_and_stops_the_rotors():
     assert info["power_w"] == pytest.approx(avionics, abs=0.5)  # rotors off: avionics only
 
 
-def test_sb3_evaluate_policy_takes_it_unchanged():
+def test_sb3_evaluate_policy_takes_it_unchanged(make_env):
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    env = gym.make("perch_gym/PerchCeiling-v0", max_episode_seconds=3.0)
+    env = make_env("perch_gym/PerchCeiling-v0", max_episode_seconds=3.0)
     mean, _ = evaluate_policy(ScriptedPerchPolicy(env), env, n_eval_episodes=2)
     assert np.isfinite(mean) and mean > 0.0  # progress and contact pay; no crash penalty
 
 
-def test_attitude_actions_perch_on_the_ceiling():
-    env = gym.make("perch_gym/PerchCeiling-v0", action_type="attitude")
+def test_attitude_actions_perch_on_the_ceiling(make_env):
+    env = make_env("perch_gym/PerchCeiling-v0", action_type="attitude")
     assert fly(env, ScriptedPerchPolicy(env), seed=2)["is_success"]
 
 
-def test_attitude_actions_perch_on_a_45_degree_slope():
+def test_attitude_actions_perch_on_a_45_degree_slope(make_env):
     """The attitude action's target is set ahead so that the env's attitude loop turns at the plan's rates.
 
     Aimed at the plan's axis itself, the turn lagged about 19 deg at the touch and the vehicle came
     to rest on its duct rims: 0 of 3 perched (seeds 100-102).
     """
-    env = gym.make("perch_gym/Perch-v0", incline_deg=45.0, action_type="attitude", randomize=True)
+    env = make_env("perch_gym/Perch-v0", incline_deg=45.0, action_type="attitude", randomize=True)
     assert fly(env, ScriptedPerchPolicy(env), seed=100)["is_success"]
 
 
 @pytest.mark.parametrize("seed", [9200, 9201])
-def test_attitude_actions_perch_on_the_wall(seed):
+def test_attitude_actions_perch_on_the_wall(seed, make_env):
     # With the target on the plan's axis plus a 1/k lead, the wall's last turn lagged 56 deg at the
     # plan's end and every episode crashed (0 of 4, seeds 9200-9203).
-    env = gym.make("perch_gym/Perch-v0", incline_deg=90.0, action_type="attitude", randomize=True)
+    env = make_env("perch_gym/Perch-v0", incline_deg=90.0, action_type="attitude", randomize=True)
     info = fly(env, ScriptedPerchPolicy(env), seed=seed)
     assert info["is_success"] and not info["crashed"]
 
 
-def test_bad_use_is_a_clear_error():
+def test_bad_use_is_a_clear_error(make_env):
     with pytest.raises(ValueError, match="action_type"):
-        ScriptedPerchPolicy(gym.make("perch_gym/PerchCeiling-v0", action_type="motors"))
-    policy = ScriptedPerchPolicy(gym.make("perch_gym/PerchCeiling-v0"))
+        ScriptedPerchPolicy(make_env("perch_gym/PerchCeiling-v0", action_type="motors"))
+    policy = ScriptedPerchPolicy(make_env("perch_gym/PerchCeiling-v0"))
     with pytest.raises(ValueError, match="observation"):
         policy.predict(np.zeros((2, 32), dtype=np.float32))

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -27,16 +26,16 @@ def _plane_from_body(obs: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("incline", [0.0, 45.0, 90.0, 135.0, 180.0])
-def test_start_attitude_one_is_the_perched_attitude(incline):
-    env = gym.make(ANY_INCLINE, incline_deg=incline, start_attitude=1.0, reset_noise_scale=0.0)
+def test_start_attitude_one_is_the_perched_attitude(incline, make_env):
+    env = make_env(ANY_INCLINE, incline_deg=incline, start_attitude=1.0, reset_noise_scale=0.0)
     obs, _ = env.reset(seed=0)
     np.testing.assert_allclose(_plane_from_body(obs), np.eye(3), atol=1e-6)
 
 
 @pytest.mark.parametrize("fraction", [0.0, 0.3, 0.5, 0.8])
-def test_body_axis_turns_that_fraction_of_the_incline_about_plane_x(fraction):
+def test_body_axis_turns_that_fraction_of_the_incline_about_plane_x(fraction, make_env):
     incline = 120.0
-    env = gym.make(ANY_INCLINE, incline_deg=incline, start_attitude=fraction, reset_noise_scale=0.0)
+    env = make_env(ANY_INCLINE, incline_deg=incline, start_attitude=fraction, reset_noise_scale=0.0)
     obs, _ = env.reset(seed=0)
     rotation = _plane_from_body(obs)
     world_from_body = plane_rotation(incline, 0.0) @ rotation
@@ -68,12 +67,12 @@ def test_reach_bound_is_no_less_than_a_brute_force_maximum():
 
 
 @pytest.mark.parametrize("env_id", [WALL, GROUND])
-def test_a_turned_start_can_be_near_where_a_level_one_cannot(env_id):
+def test_a_turned_start_can_be_near_where_a_level_one_cannot(env_id, make_env):
     # Level at the wall, the rotor guards (radius about 0.2 m) face the board edge-on.
     refused = r"start_distance must be in \[0.2[0-9]*, 2.5\] m here, got 0.2: .*start_attitude=0.0"
     with pytest.raises(ValueError, match=refused):
-        gym.make(WALL, start_distance=0.2, reset_noise_scale=0.3)
-    env = gym.make(env_id, start_distance=0.2, start_attitude=1.0, reset_noise_scale=0.3)
+        make_env(WALL, start_distance=0.2, reset_noise_scale=0.3)
+    env = make_env(env_id, start_distance=0.2, start_attitude=1.0, reset_noise_scale=0.3)
     for seed in range(5):
         obs, info = env.reset(seed=seed)
         np.testing.assert_array_equal(obs[OBS_SLICES["guard_contacts"]], 0.0)
@@ -82,8 +81,8 @@ def test_a_turned_start_can_be_near_where_a_level_one_cannot(env_id):
         assert info["position"][2] == pytest.approx(-0.2, abs=math.sqrt(3) * noise + 1e-9)
 
 
-def test_configure_start_checks_every_knob_and_leaves_a_bad_request_undone():
-    env = gym.make(WALL, randomize=True).unwrapped
+def test_configure_start_checks_every_knob_and_leaves_a_bad_request_undone(make_env):
+    env = make_env(WALL, randomize=True).unwrapped
     before = env.config, env.randomize
     with pytest.raises(ValueError, match="start_attitude"):
         env.configure_start(start_attitude=1.5)
