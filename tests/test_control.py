@@ -94,9 +94,8 @@ def test_deadband_collective_stops_all_motors(fast_sim):
 
 
 @pytest.mark.parametrize("collective", [0.25, 0.4, 0.7])
-def test_rates_collective_is_thrust_linear_in_the_sim(collective):
+def test_rates_collective_is_thrust_linear_in_the_sim(collective, sim):
     """Rates action: free-air thrust settles at collective x 4 x max thrust, whatever the ESC curve."""
-    sim = QuadSim()
     sim.set_plane(0.0, offset=np.array([0.0, 0.0, 50.0]))  # no surface within 5R
     sim.reset(np.array([0.0, 0.0, 20.0]), LEVEL)
     for _ in range(30):  # 0.3 s = 10 motor time constants

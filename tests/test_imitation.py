@@ -9,8 +9,6 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-import gymnasium as gym  # noqa: E402
-
 import perch_gym  # noqa: E402, F401
 from perch_gym.baselines.scripted import ScriptedPerchPolicy  # noqa: E402
 from perch_gym.policies import load_policy  # noqa: E402
@@ -31,8 +29,8 @@ def small_run(tmp_path, *extra):
     )  # fmt: skip
 
 
-def test_labels_are_the_pipelines_actions_on_the_visited_states():
-    env = gym.make("perch_gym/PerchWall-v0", **SHORT)
+def test_labels_are_the_pipelines_actions_on_the_visited_states(make_env):
+    env = make_env("perch_gym/PerchWall-v0", **SHORT)
     expert = ScriptedPerchPolicy(env)
     # The learner hovers in place (zero collective is no thrust): it flies its own states.
     hover = np.zeros(4, dtype=np.float32)

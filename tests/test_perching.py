@@ -90,7 +90,7 @@ def test_ground_rests_with_rotors_off(sim):
     assert sim.board_normal_force() == pytest.approx(sim.mass_kg * GRAVITY, rel=0.02)
 
 
-def test_135_slope_with_rotors_off_needs_adhesion():
+def test_135_slope_with_rotors_off_needs_adhesion(sim):
     """Plain Coulomb friction at the fitted mu0 (< 1) cannot hold a 135 deg slope with the rotors
     off (tan 45 deg = 1 needed); the adhesive shear does, and mu_eff stands for mu0 N + A/4 per pad."""
     weight = nominal_mass_kg() * GRAVITY
@@ -100,7 +100,7 @@ def test_135_slope_with_rotors_off_needs_adhesion():
     set_perched(coulomb, 135.0, 0.0)
     slid = hold_command(coulomb, 0.0, 1.0)
     assert slid[-1][0][1] - slid[0][0][1] > 0.05  # slides down the slope
-    sticky = QuadSim()
+    sticky = sim  # the module's nominal vehicle, posed by set_perched
     set_perched(sticky, 135.0, 0.0)
     history = hold_command(sticky, 0.0, 5.0)
     assert all(pads.all() for _, pads in history[10:])

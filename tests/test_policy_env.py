@@ -66,13 +66,13 @@ def test_a_policy_without_a_card_asks_for_its_env(tmp_path):
     env.close()
 
 
-def test_the_cards_env_perches_where_the_default_env_crashes():
+def test_the_cards_env_perches_where_the_default_env_crashes(make_env):
     """The ceiling PPO was trained on attitude actions; flown on the id's default (rates) it crashes."""
     policy = load_policy("ppo_PerchCeiling-v0")
     # At the card's 92%, fewer than 3 of 4 seeded episodes is a 3% event.
     assert successes_over_seeds(policy, policy.make_env(), range(4)) >= 3
     # Rates read as attitude: 0 of 10 perched when measured; one in 4 would already be no accident.
-    assert successes_over_seeds(policy, gym.make("perch_gym/PerchCeiling-v0", randomize=True), range(4)) == 0
+    assert successes_over_seeds(policy, make_env("perch_gym/PerchCeiling-v0", randomize=True), range(4)) == 0
 
 
 def test_evaluate_flies_a_loaded_policy_on_its_cards_env():

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -36,11 +35,11 @@ def test_the_correction_is_bounded_by_the_scale_and_the_action_by_its_box():
             check_residual(spec, "card.json")
 
 
-def test_a_zero_correction_flies_the_pipelines_own_episodes():
+def test_a_zero_correction_flies_the_pipelines_own_episodes(make_env):
     from perch_gym.sb3 import make_perch_vec_env
 
     venv = ResidualVecEnv(make_perch_vec_env(WALL, n_envs=2, seed=7, **KWARGS), PIPELINE, 0.2)
-    singles = [gym.make(WALL, **KWARGS) for _ in range(2)]
+    singles = [make_env(WALL, **KWARGS) for _ in range(2)]
     pilots = [ScriptedPerchPolicy(env) for env in singles]
     obs = venv.reset()
     single_obs = [env.reset(seed=7 + i)[0] for i, env in enumerate(singles)]
@@ -78,12 +77,12 @@ def residual_zip(tmp_path_factory):
     return path
 
 
-def test_a_loaded_residual_policy_builds_its_pipeline_per_env_and_flies_as_it(residual_zip):
+def test_a_loaded_residual_policy_builds_its_pipeline_per_env_and_flies_as_it(residual_zip, make_env):
     policy = load_policy(residual_zip)
     assert policy.residual == {"base": PIPELINE, "scale": 0.2}
     with pytest.raises(ValueError, match="for_env"):
         policy.predict(np.zeros(32, dtype=np.float32))
-    env, alone = policy.make_env(), gym.make(WALL, **KWARGS)
+    env, alone = policy.make_env(), make_env(WALL, **KWARGS)
     flown, pipeline = policy.for_env(env), ScriptedPerchPolicy(alone)
     obs, own = env.reset(seed=3)[0], alone.reset(seed=3)[0]
     for step in range(100):

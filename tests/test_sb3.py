@@ -1,6 +1,5 @@
 """Stable-Baselines3 can train on the envs and evaluate_policy reads is_success."""
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -9,10 +8,10 @@ import perch_gym  # noqa: F401
 sb3 = pytest.importorskip("stable_baselines3")
 
 
-def test_ppo_trains_saves_and_reloads_the_same_policy(tmp_path):
+def test_ppo_trains_saves_and_reloads_the_same_policy(tmp_path, make_env):
     from stable_baselines3 import PPO
 
-    env = gym.make("perch_gym/PerchCeiling-v0")
+    env = make_env("perch_gym/PerchCeiling-v0")
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=128)

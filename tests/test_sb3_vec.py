@@ -16,10 +16,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 from perch_gym.sb3.vec_env import PerchVecEnv, make_perch_vec_env  # noqa: E402
 
 
-def test_matches_sb3s_dummy_vec_env_step_for_step():
+def test_matches_sb3s_dummy_vec_env_step_for_step(make_env):
     kwargs = dict(action_type="attitude", max_episode_seconds=0.3)
     ours = make_perch_vec_env("perch_gym/PerchWall-v0", n_envs=3, seed=5, **kwargs)
-    theirs = DummyVecEnv([lambda: gym.make("perch_gym/PerchWall-v0", **kwargs) for _ in range(3)])
+    theirs = DummyVecEnv([lambda: make_env("perch_gym/PerchWall-v0", **kwargs) for _ in range(3)])
     theirs.seed(5)
     np.testing.assert_allclose(ours.reset(), theirs.reset(), atol=1e-9)
     rng = np.random.default_rng(1)

@@ -10,7 +10,6 @@ import pytest
 
 pytest.importorskip("sbx")
 
-import gymnasium as gym  # noqa: E402
 import jax  # noqa: E402
 
 import perch_gym  # noqa: E402, F401
@@ -91,7 +90,7 @@ def test_sbx_sac_and_tqc_round_trip_too(tmp_path):
 
 
 @pytest.mark.slow
-def test_perch_gym_train_runs_resumes_and_carries_a_card(tmp_path):
+def test_perch_gym_train_runs_resumes_and_carries_a_card(tmp_path, make_env):
     import yaml
 
     hyperparams = tmp_path / "crossq.yml"
@@ -119,5 +118,5 @@ def test_perch_gym_train_runs_resumes_and_carries_a_card(tmp_path):
     card = train(build_parser().parse_args(["--resume", "--timesteps", "800", *common]))
     assert card["timesteps"] == 800
     policy = load_policy(out / "model.zip")
-    obs, _ = gym.make("perch_gym/PerchCeiling-v0", action_type="attitude").reset(seed=0)
+    obs, _ = make_env("perch_gym/PerchCeiling-v0", action_type="attitude").reset(seed=0)
     assert policy.make_env().action_space.contains(np.asarray(policy.predict(obs)[0], dtype=np.float32))

@@ -30,8 +30,7 @@ def hover_command(sim):
     return command_for_fraction(sim.mass_kg * GRAVITY / (4 * r.max_thrust_n), r.thrust_curve)
 
 
-def test_free_air_hover_thrust_mg_holds():
-    sim = QuadSim()
+def test_free_air_hover_thrust_mg_holds(sim):
     hover = hover_command(sim)
     assert abs(vertical_acceleration(sim, hover)) < 0.01 * GRAVITY  # issue: < 1% g
     assert sim.thrust_n().sum() == pytest.approx(sim.mass_kg * GRAVITY, rel=1e-3)
@@ -48,12 +47,12 @@ def test_rotors_off_free_fall():
     assert np.all(sim.thrust_n() == 0.0)
 
 
-def test_drag_slows_a_falling_vehicle():
-    plain, draggy = QuadSim(apply_overrides(VehicleParams(), {"drag_area_m2": 0.0})), QuadSim()
-    for sim in (plain, draggy):
-        sim.set_plane(0.0)
-        sim.reset(np.array([0.0, 0.0, 1.5]), LEVEL, velocity=np.array([0.0, 0.0, -3.0]), rotor_speed=0.0)
-        sim.step(np.zeros(4), ACTION_MOTORS)
+def test_drag_slows_a_falling_vehicle(sim):
+    plain, draggy = QuadSim(apply_overrides(VehicleParams(), {"drag_area_m2": 0.0})), sim
+    for vehicle in (plain, draggy):
+        vehicle.set_plane(0.0)
+        vehicle.reset(np.array([0.0, 0.0, 1.5]), LEVEL, velocity=np.array([0.0, 0.0, -3.0]), rotor_speed=0.0)
+        vehicle.step(np.zeros(4), ACTION_MOTORS)
     d = draggy.params.drag
     expected = 0.5 * d.air_density * d.drag_area_m2 * 9.0 / draggy.mass_kg  # m/s^2 at 3 m/s
     dv = (draggy.data.qvel[2] - plain.data.qvel[2]) / draggy.time_s
@@ -129,8 +128,7 @@ def test_reversal_through_the_sim():
     assert np.all(thrust[-1] <= -0.9 * rotor.reverse_thrust_ratio * rotor.max_thrust_n * 0.999)
 
 
-def test_free_air_hover_power_is_517_w():
-    sim = QuadSim()
+def test_free_air_hover_power_is_517_w(sim):
     hover = hover_command(sim)
     vertical_acceleration(sim, hover, seconds=0.2)
     # The point of the test: the paper's free-air hover power, 517 W (docs/physics.md: +-2%).
@@ -138,16 +136,14 @@ def test_free_air_hover_power_is_517_w():
     assert sim.hover_power_w == pytest.approx(517.0, rel=1e-9)
 
 
-def test_rotors_off_power_is_avionics():
-    sim = QuadSim()
+def test_rotors_off_power_is_avionics(sim):
     sim.set_plane(0.0)
     sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)
     sim.step(np.zeros(4), ACTION_MOTORS)
     assert sim.power_w() == pytest.approx(sim.params.power.avionics_power_w, abs=1e-12)
 
 
-def test_energy_integrates_power():
-    sim = QuadSim()
+def test_energy_integrates_power(sim):
     hover = hover_command(sim)
     vertical_acceleration(sim, hover, seconds=1.0)
     assert sim.energy_j == pytest.approx(sim.hover_power_w * 1.0, rel=0.02)  # 1 s at hover power
@@ -179,7 +175,7 @@ def test_substeps_must_be_whole(control_dt, physics_dt):
 
 
 def test_wind_pushes_a_vehicle_at_rest():
-    sim = QuadSim()
+    sim = QuadSim()  # its own: set_wind outlives reset, and the module's sim is shared
     sim.set_plane(0.0)
     sim.set_wind(np.array([5.0, 0.0, 0.0]))  # the paper's 5 m/s fan
     sim.reset(np.array([0.0, 0.0, 1.0]), LEVEL, rotor_speed=0.0)

@@ -61,7 +61,7 @@ def ppo_run(tmp_path_factory):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrentppo"])
-def test_trains_saves_reloads_and_predicts(tmp_path, algo, request):
+def test_trains_saves_reloads_and_predicts(tmp_path, algo, request, make_env):
     if algo == "ppo":
         card, out = request.getfixturevalue("ppo_run")
     else:
@@ -71,7 +71,7 @@ def test_trains_saves_reloads_and_predicts(tmp_path, algo, request):
     assert saved["env_id"] == "perch_gym/PerchCeiling-v0" and saved["evaluation"]["episodes"] == 2
     assert 0.0 <= saved["evaluation"]["success_rate"] <= 1.0 and saved["wall_clock_s"] > 0
     policy = load_policy(out / "model.zip")
-    env = gym.make("perch_gym/PerchCeiling-v0", action_type="attitude")
+    env = make_env("perch_gym/PerchCeiling-v0", action_type="attitude")
     obs, _ = env.reset(seed=0)
     action, _ = policy.predict(obs)
     assert env.action_space.contains(np.asarray(action, dtype=np.float32))
@@ -135,16 +135,16 @@ def assert_perches_and_saves_power(policy, env):
     assert perched_w < hover_w
 
 
-def test_the_shipped_ceiling_policy_loads_and_perches():
+def test_the_shipped_ceiling_policy_loads_and_perches(make_env):
     policy = load_policy("ppo_PerchCeiling-v0")
     card = policy.card
     assert card["env_id"] == "perch_gym/PerchCeiling-v0"
     assert (POLICY_DIR / "ppo_PerchCeiling-v0.zip").stat().st_size < 5e6
-    assert_perches_and_saves_power(policy, gym.make("perch_gym/PerchCeiling-v0", **card["env_kwargs"]))
+    assert_perches_and_saves_power(policy, make_env("perch_gym/PerchCeiling-v0", **card["env_kwargs"]))
 
 
 @pytest.mark.parametrize("name", ["dagger_PerchGround-v0", "ppo_PerchGround-v0"])
-def test_the_shipped_ground_policies_load_and_perch(name):
+def test_the_shipped_ground_policies_load_and_perch(name, make_env):
     policy = load_policy(name)
     card = policy.card
     if name.startswith("dagger"):
@@ -152,25 +152,25 @@ def test_the_shipped_ground_policies_load_and_perch(name):
     else:  # PPO fine-tuned from the DAgger network: the card names its start
         assert card["algorithm"] == "ppo" and card["init_from"]["policy"] == "dagger_PerchGround-v0"
     assert (POLICY_DIR / f"{name}.zip").stat().st_size < 5e6
-    assert_perches_and_saves_power(policy, gym.make(card["env_id"], **card["env_kwargs"]))
+    assert_perches_and_saves_power(policy, make_env(card["env_id"], **card["env_kwargs"]))
 
 
-def test_the_shipped_from_scratch_wall_policy_loads_and_perches():
+def test_the_shipped_from_scratch_wall_policy_loads_and_perches(make_env):
     policy = load_policy("ppo-scratch_PerchWall-v0")
     card = policy.card
     # From scratch: nothing from the pipeline or another network, a curriculum of the env's own starts.
     assert card["init_from"] is None and card["demonstrations"] is None
     assert card["curriculum"]["schedule"].endswith("curriculum_reverse.yml")
-    assert_perches_and_saves_power(policy, gym.make(card["env_id"], **card["env_kwargs"]))
+    assert_perches_and_saves_power(policy, make_env(card["env_id"], **card["env_kwargs"]))
 
 
-def test_the_shipped_generalist_perches_on_both_sides_of_the_vertical_with_one_network():
+def test_the_shipped_generalist_perches_on_both_sides_of_the_vertical_with_one_network(make_env):
     policy = load_policy("ppo_Perch-v0")
     card = policy.card
     assert card["env_id"] == "perch_gym/Perch-v0" and card["init_from"]["env_id"] == "perch_gym/Perch-v0"
     # The card's selection seeds give 70% at 0 deg and 60% at 135 deg: none of 4 is a 1-3% event.
     for incline in (0.0, 135.0):
-        env = gym.make(card["env_id"], incline_deg=incline, **card["env_kwargs"])
+        env = make_env(card["env_id"], incline_deg=incline, **card["env_kwargs"])
         successes, perched_w, hover_w = fly_from_seeds(policy, env, range(4))
         assert successes >= 1, incline
         assert perched_w < hover_w, incline
@@ -292,8 +292,8 @@ def test_review_keeps_the_last_vehicles_on_passed_stages_and_promotes_on_the_oth
     assert callback.stage == 2 and distances() == [0.8, 0.8, 0.6, 0.4]  # the latest passed stage first
 
 
-def test_configure_start_is_checked_and_leaves_a_bad_request_undone():
-    env = gym.make("perch_gym/PerchCeiling-v0").unwrapped
+def test_configure_start_is_checked_and_leaves_a_bad_request_undone(make_env):
+    env = make_env("perch_gym/PerchCeiling-v0").unwrapped
     with pytest.raises(ValueError, match="start_distance"):
         env.configure_start(start_distance=0.12)  # the pads would start within 5 cm of the board
     with pytest.raises(ValueError, match="incline_deg"):
@@ -340,11 +340,11 @@ def test_warm_start_and_curriculum_from_the_cli(tmp_path, ppo_run):
     assert torch.norm(warmed - src) < 0.5 * torch.norm(fresh() - src)
 
 
-def test_every_shipped_curriculum_stage_is_a_valid_start():
+def test_every_shipped_curriculum_stage_is_a_valid_start(make_env):
     from perch_gym.train.curriculum import load_curriculum
 
     for env_id in perch_gym.ENV_IDS:
-        env = gym.make(env_id, randomize=True).unwrapped
+        env = make_env(env_id, randomize=True).unwrapped
         curriculum = load_curriculum(env_id)
         for stage in curriculum.stages:
             env.configure_start(**stage)  # raises on a start that could touch the board or the floor
@@ -362,14 +362,14 @@ def test_every_shipped_curriculum_stage_is_a_valid_start():
         ("curriculum_flip_high.yml", ("perch_gym/PerchGround-v0",)),
     ],
 )
-def test_every_reverse_curriculum_stage_is_a_valid_start_and_ends_at_the_task(schedule, env_ids):
+def test_every_reverse_curriculum_stage_is_a_valid_start_and_ends_at_the_task(schedule, env_ids, make_env):
     from pathlib import Path
 
     from perch_gym.train.curriculum import load_curriculum
 
     path = Path(perch_gym.train.__file__).parent / "hyperparams" / schedule
     for env_id in env_ids:
-        env = gym.make(env_id, randomize=True).unwrapped
+        env = make_env(env_id, randomize=True).unwrapped
         curriculum = load_curriculum(env_id, path)
         start: dict = {}
         for stage in curriculum.stages:

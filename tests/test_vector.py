@@ -32,13 +32,13 @@ def assert_info_equal(single: dict, batched: dict, i: int, where: str):
 
 @pytest.mark.parametrize("randomize", [False, True])
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
-def test_same_episodes_as_single_envs(action_type, randomize):
+def test_same_episodes_as_single_envs(action_type, randomize, make_env):
     kwargs = dict(action_type=action_type, randomize=randomize, max_episode_seconds=0.4)
     if randomize:
         kwargs["vehicle"] = {"pad_adhesion_n": 3.0}
     env_id = "perch_gym/Perch-v0"
     vec = make_vec(env_id, **kwargs)
-    singles = [gym.make(env_id, **kwargs) for _ in range(N)]
+    singles = [make_env(env_id, **kwargs) for _ in range(N)]
     obs, info = vec.reset(seed=11)
     for i, env in enumerate(singles):
         single_obs, single_info = env.reset(seed=11 + i)
@@ -84,11 +84,11 @@ def test_one_thread_and_two_step_the_same_episodes():
         assert te_a.tolist() == te_b.tolist() and tr_a.tolist() == tr_b.tolist(), f"step {step}"
 
 
-def test_both_envs_report_the_info_contracts_keys_in_its_order():
+def test_both_envs_report_the_info_contracts_keys_in_its_order(make_env):
     from perch_gym.envs.info import INFO_KEYS
 
     expected = [*INFO_KEYS, *(f"reward_{name}" for name in REWARD_TERMS)]
-    env = gym.make(CEILING)
+    env = make_env(CEILING)
     assert list(env.reset(seed=0)[1]) == expected
     assert list(env.step(np.zeros(4, dtype=np.float32))[4]) == expected
     vec = PerchVectorEnv(num_envs=2)
@@ -97,12 +97,12 @@ def test_both_envs_report_the_info_contracts_keys_in_its_order():
     assert [k for k in info if not k.startswith("_") and not k.startswith("final")] == expected
 
 
-def test_vector_api_and_spaces():
+def test_vector_api_and_spaces(make_env):
     vec = make_vec(n=4, action_type="attitude")
     assert isinstance(vec.unwrapped, PerchVectorEnv) and isinstance(vec, gym.vector.VectorEnv)
     assert vec.num_envs == 4 and vec.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     assert vec.observation_space.shape == (4, 32) and vec.action_space.shape == (4, 4)
-    assert vec.single_observation_space == gym.make(CEILING).observation_space
+    assert vec.single_observation_space == make_env(CEILING).observation_space
     obs, info = vec.reset(seed=0)
     assert obs.dtype == np.float32 and vec.observation_space.contains(obs)
     assert all(isinstance(v, np.ndarray) and v.shape[0] == 4 for v in info.values())
@@ -158,12 +158,12 @@ def test_a_diverging_vehicle_ends_alone():
         assert not terminated.any()
 
 
-def test_turbulent_wind_same_as_single_envs():
+def test_turbulent_wind_same_as_single_envs(make_env):
     """Each vehicle plays its own Dryden series, across blocks of values and autoresets, as a single env."""
     n = 3
     kwargs = dict(wind_speed=5.0, turbulence="dryden", turbulence_length_m=3.0, max_episode_seconds=6.0)
     vec = make_vec(n=n, num_threads=1, **kwargs)  # one thread: the other core may be busy
-    singles = [gym.make(CEILING, **kwargs) for _ in range(n)]
+    singles = [make_env(CEILING, **kwargs) for _ in range(n)]
     obs, info = vec.reset(seed=21)
     for i, env in enumerate(singles):
         single_obs, single_info = env.reset(seed=21 + i)
@@ -191,9 +191,9 @@ def test_turbulent_wind_same_as_single_envs():
     assert np.ptp(info["wind_m_s"][:, 0]) > 0.0  # the vehicles' winds differ
 
 
-def test_one_incline_per_vehicle_is_the_single_env_at_that_incline():
+def test_one_incline_per_vehicle_is_the_single_env_at_that_incline(make_env):
     vec = PerchVectorEnv(2, inclines_deg=[0.0, 135.0], randomize=True)
-    singles = [gym.make("perch_gym/Perch-v0", incline_deg=a, randomize=True) for a in (0.0, 135.0)]
+    singles = [make_env("perch_gym/Perch-v0", incline_deg=a, randomize=True) for a in (0.0, 135.0)]
     obs, info = vec.reset(seed=[4, 5])
     np.testing.assert_allclose(info["incline_deg"], [0.0, 135.0], atol=1e-12)
     actions = np.tile(np.array([0.45, 0.1, -0.1, 0.0], dtype=np.float32), (2, 1))
