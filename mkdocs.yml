@@ -58,7 +58,9 @@ plugins:
             heading_level: 2
             merge_init_into_class: true
             show_signature_annotations: true
+            # Signatures on their own lines, formatted by Ruff (the docs extra) to this width.
             separate_signature: true
+            line_length: 80
 
 nav:
   - Home: index.md
