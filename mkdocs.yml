@@ -14,6 +14,7 @@ theme:
 
 exclude_docs: |
   _griffe/
+  _snippets/
 
 validation:
   omitted_files: warn
@@ -29,7 +30,8 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
-  # The shipped policies' cards are included from train/policies/ (a missing file fails the build).
+  # The shipped policies' cards are included from train/policies/, and figures that several
+  # pages state from docs/_snippets/ (a missing file fails the build).
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
@@ -86,6 +88,7 @@ nav:
           - 2026-12-15 Imitation variants: experiments/2026-12-15-imitation.md
           - 2026-12-15 PPO fine-tuning: experiments/2026-12-15-fine-tuning.md
           - 2026-12-15 Performance, slowed machine: experiments/2026-12-15-performance.md
+          - 2026-12-16 Batched benchmark episodes checked: experiments/2026-12-16-batched-benchmark.md
           - 2026-12-16 Gust with turbulence: experiments/2026-12-16-gust-turbulence.md
           - 2026-12-16 Reverse curriculum from scratch: experiments/2026-12-16-reverse-curriculum.md
           - 2026-12-16 The ground, finer stages and noise: experiments/2026-12-16-ground-reverse-curriculum.md
@@ -97,6 +100,7 @@ nav:
           - 2026-12-18 The generalist fine-tuned, and an LSTM: experiments/2026-12-18-generalist-fine-tuning-and-lstm.md
           - 2026-12-22 Threads, PPO's time and CrossQ: experiments/2026-12-22-training-speed-and-off-policy.md
           - 2026-12-22 An LSTM generalist, the flip taught high, a residual: experiments/2026-12-22-memory-ground-residual.md
+          - 2026-12-15 to 2026-12-22 Set-up and benchmark timings: experiments/2026-12-22-setup-timings.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md

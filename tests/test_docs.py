@@ -208,3 +208,30 @@ def test_sphinx_roles_become_inline_code_on_the_site() -> None:
     )
     assert module.plain_roles(text) == "See `perch_gym.policies.load_policy`, `VehicleMemory`, `X`."
     assert "SphinxRolesExtension" in (ROOT / "mkdocs.yml").read_text()
+
+
+SNIPPETS = ROOT / "docs" / "_snippets"
+
+
+def included_snippets(text: str) -> list[str]:
+    return re.findall(r'^--8<-- "docs/_snippets/([^"]+)"$', text, flags=re.MULTILINE)
+
+
+def test_included_snippets_exist_and_hold_no_relative_links() -> None:
+    """A snippet is included by path; a relative link in it would resolve from each page differently."""
+    used = {name for page in DOC_PAGES for name in included_snippets(page.read_text(encoding="utf-8"))}
+    assert {"first-run.md", "machine-speed.md"} <= used
+    for name in sorted(used):
+        assert (SNIPPETS / name).is_file(), f"docs/_snippets/{name} is included but missing"
+        assert not local_targets((SNIPPETS / name).read_text(encoding="utf-8")), f"{name} holds a relative link"
+
+
+def test_the_readme_states_the_set_up_timing_word_for_word_as_the_snippet() -> None:
+    """The README cannot include files: its set-up timing must be docs/_snippets/first-run.md's text."""
+
+    def words(text: str) -> str:
+        return " ".join(text.split())
+
+    assert words((SNIPPETS / "first-run.md").read_text(encoding="utf-8")) in words(
+        (ROOT / "README.md").read_text(encoding="utf-8")
+    )
