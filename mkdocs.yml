@@ -89,6 +89,7 @@ nav:
           - 2026-12-15 PPO fine-tuning: experiments/2026-12-15-fine-tuning.md
           - 2026-12-15 Performance, slowed machine: experiments/2026-12-15-performance.md
           - 2026-12-16 Batched benchmark episodes checked: experiments/2026-12-16-batched-benchmark.md
+          - 2026-12-16 Performance checks: experiments/2026-12-16-performance-checks.md
           - 2026-12-16 Gust with turbulence: experiments/2026-12-16-gust-turbulence.md
           - 2026-12-16 Reverse curriculum from scratch: experiments/2026-12-16-reverse-curriculum.md
           - 2026-12-16 The ground, finer stages and noise: experiments/2026-12-16-ground-reverse-curriculum.md
