@@ -223,7 +223,8 @@ def test_included_snippets_exist_and_hold_no_relative_links() -> None:
     assert {"first-run.md", "machine-speed.md"} <= used
     for name in sorted(used):
         assert (SNIPPETS / name).is_file(), f"docs/_snippets/{name} is included but missing"
-        assert not local_targets((SNIPPETS / name).read_text(encoding="utf-8")), f"{name} holds a relative link"
+        links = local_targets((SNIPPETS / name).read_text(encoding="utf-8"))
+        assert not links, f"docs/_snippets/{name} holds relative links: {links}"
 
 
 def test_the_readme_states_the_set_up_timing_word_for_word_as_the_snippet() -> None:
@@ -235,3 +236,50 @@ def test_the_readme_states_the_set_up_timing_word_for_word_as_the_snippet() -> N
     assert words((SNIPPETS / "first-run.md").read_text(encoding="utf-8")) in words(
         (ROOT / "README.md").read_text(encoding="utf-8")
     )
+
+
+def shown_as(shown: str, value: float) -> bool:
+    """``shown`` is ``value`` rounded to the decimals ``shown`` has."""
+    decimals = len(shown.partition(".")[2])
+    return f"{value:.{decimals}f}" == shown
+
+
+def test_shown_as_rounds_to_the_digits_shown() -> None:
+    assert shown_as("24.6", 1478.8 / 60) and shown_as("406", 405.6) and shown_as("0.37", 0.369822)
+    assert not shown_as("36.2", 2175.8 / 60)
+
+
+def test_the_shipped_policies_table_is_the_cards() -> None:
+    """Every figure of docs/_snippets/shipped-policies.md is its card's, rounded to the digits shown."""
+    import json
+
+    rows = [
+        line
+        for line in (SNIPPETS / "shipped-policies.md").read_text(encoding="utf-8").splitlines()
+        if line.startswith("| `")
+    ]
+    names = [re.match(r"\| `([^`]+)`", row).group(1) for row in rows]
+    assert sorted(names) == sorted(p.stem for p in (ROOT / "train" / "policies").glob("*.json"))
+    for name, row in zip(names, rows):
+        card = json.loads((ROOT / "train" / "policies" / f"{name}.json").read_text(encoding="utf-8"))
+        evaluation = card["evaluation"]
+        cells = [cell.strip() for cell in row.strip("|").split("|")]
+        steps, clock, success, crashes, power = cells[2:7]
+        assert shown_as(re.match(r"([\d.]+) M", steps).group(1), card["timesteps"] / 1e6), (name, steps)
+        minutes = re.findall(r"([\d.]+) min", clock)
+        assert shown_as(minutes[0], card["wall_clock_s"] / 60), (name, clock)
+        if len(minutes) > 1:
+            assert shown_as(minutes[1], card["wall_clock_with_source_s"] / 60), (name, clock)
+        rate, low, high = re.match(r"\**(\d+)%\** \((?:95% Wilson )?(\d+)–(\d+)%\)", success).groups()
+        assert shown_as(rate, 100 * evaluation["success_rate"]), (name, success)
+        ci_low, ci_high = evaluation["success_ci95"]
+        assert shown_as(low, 100 * ci_low) and shown_as(high, 100 * ci_high), (name, success)
+        more = re.findall(r"(\d+)%", success.partition(";")[2])
+        later = ("evaluation_second_seed_set", "evaluation_third_seed_set")
+        sets = [card[k]["success_rate"] for k in later if k in card]
+        assert len(more) == len(sets), (name, success)
+        assert all(shown_as(m, 100 * s) for m, s in zip(more, sets)), (name, success)
+        assert shown_as(crashes.rstrip("%"), 100 * evaluation["crash_rate"]), (name, crashes)
+        perched, hover = re.match(r"(\d+) W / (\d+) W", power).groups()
+        assert shown_as(perched, evaluation["mean_perched_power_w"]), (name, power)
+        assert shown_as(hover, evaluation["hover_power_w"]), (name, power)
