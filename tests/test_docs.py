@@ -91,7 +91,8 @@ def slugs(markdown: str) -> set[str]:
     """Anchors of the headings, as Python-Markdown's toc and GitHub spell them."""
     found = set()
     for heading in re.findall(r"^#{1,6}[ \t]+(.+?)[ \t]*#*[ \t]*$", without_fences(markdown), re.M):
-        heading = re.sub(r"[`*_]|\[([^\]]*)\]\([^)]*\)", r"\1", heading).strip()
+        # Emphasis marks go; an underscore inside a word (T_min) stays, as both spell it.
+        heading = re.sub(r"[`*]|(?<!\w)_+|_+(?!\w)|\[([^\]]*)\]\([^)]*\)", r"\1", heading).strip()
         ascii_text = unicodedata.normalize("NFKD", heading).encode("ascii", "ignore").decode()
         found.add(re.sub(r"[-\s]+", "-", re.sub(r"[^\w\s-]", "", ascii_text).strip().lower()))
         found.add(re.sub(r"\s", "-", re.sub(r"[^\w\s-]", "", heading.lower())))
@@ -121,6 +122,7 @@ def test_link_checker_finds_links_anchors_and_breakage(tmp_path: Path) -> None:
     page = "# A page\n\n## Some `code` heading\n\n[x](other.md) ![y](pic.png) [ok](#a-page) `[no](code.md)`\n"
     assert local_targets(page) == ["other.md", "pic.png", "#a-page"]
     assert {"a-page", "some-code-heading"} <= slugs(page)
+    assert "t_min-t_perch" in slugs("## T_min, T_perch\n") and "a-b" in slugs("## _a_ b\n")
     assert local_targets("[web](https://example.org) [mail](mailto:a@b.c)") == []
 
 
