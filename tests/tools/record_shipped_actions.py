@@ -14,7 +14,8 @@ its training run's own files (SB3's ``PPO.load`` and the run's pickled
 ``VecNormalize``) before its statistics were converted to ``.npz``.
 ``ppo_Perch-v0``, shipped later still, never had a pickle (its run wrote
 ``.npz`` statistics): its entry was added with this file's ``record`` and the
-loader of its day, so that later loaders must act as that one did.
+loader of its day, so that later loaders must act as that one did;
+``sbx_sac_PerchCeiling-v0`` (an SBX model, saved pickle-free by its run) likewise.
 """
 
 from __future__ import annotations
