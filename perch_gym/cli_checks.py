@@ -24,6 +24,10 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         text = action.help or ""
         if action.default is None or "default" in text:
             return text
+        if isinstance(action.const, bool) and action.nargs == 0:
+            # A plain flag (store_true, or store_false such as --no-video): its dest's
+            # default would read "--no-video (default: True)"; what is default is the flag off.
+            return f"{text} (default: off)"
         return super()._get_help_string(action)
 
 

@@ -130,7 +130,11 @@ def test_every_option_has_help_and_help_shows_the_defaults(command):
     text = " ".join(parser.format_help().split())
     assert "(default: None)" not in text
     for action in parser._actions:
-        if action.default not in (None, False, argparse.SUPPRESS) and "default" not in action.help:
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in action.help:
+            continue
+        if isinstance(action.const, bool) and action.nargs == 0:  # a store_false flag: off unless given
+            assert f"{' '.join(action.help.split())} (default: off)" in text, action.dest
+        else:
             assert f"(default: {action.default})" in text, action.dest
 
 
