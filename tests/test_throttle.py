@@ -105,3 +105,25 @@ def test_a_bounce_during_the_push_comes_back_gently():
     assert away == pytest.approx(HOVER + gain * 0.5) and at_speed == pytest.approx(HOVER)
     assert fast == pytest.approx(HOVER - gain * 0.5)
     assert c.phase == "push" and c.step(STILL, STILL, 2) == pytest.approx(0.95)  # touching again: full push
+
+
+def test_the_pipelines_ceiling_hold_has_a_margin_and_half_of_it_falls():
+    """The throttle search settles above the slip point: its collective holds, half of it cannot.
+
+    At 0 deg the pads only touch; a collective of half the hold's cannot carry the vehicle's
+    weight against the ceiling (the proximity gain is at most about 1.2), so the perch is lost.
+    """
+    from perch_gym.baselines.scripted.hold_floor import fly
+
+    own = fly(0.0, None, hold_from=12.0, test_seconds=4.0, seed=0)
+    half = fly(0.0, 0.5, hold_from=12.0, test_seconds=4.0, seed=0)
+    assert own.held and 250.0 < own.power_w < 420.0  # the paper's 340 W ceiling hold, within 25%
+    assert not half.held
+
+
+def test_the_hold_floor_study_refuses_a_bad_fraction_before_flying(capsys):
+    from perch_gym.baselines.scripted.hold_floor import main
+
+    with pytest.raises(SystemExit):
+        main(["--fractions", "2"])
+    assert "--fractions must be a number in [0, 1.5]" in capsys.readouterr().err

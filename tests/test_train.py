@@ -360,6 +360,7 @@ def test_every_shipped_curriculum_stage_is_a_valid_start(make_env):
     [
         ("curriculum_reverse.yml", ("perch_gym/PerchWall-v0", "perch_gym/PerchGround-v0")),
         ("curriculum_flip_high.yml", ("perch_gym/PerchGround-v0",)),
+        ("curriculum_flip_2m.yml", ("perch_gym/PerchGround-v0",)),
     ],
 )
 def test_every_reverse_curriculum_stage_is_a_valid_start_and_ends_at_the_task(schedule, env_ids, make_env):
