@@ -91,6 +91,10 @@ def test_the_compiled_step_leaves_torch_at_the_threads_it_was_given():
         vec.reset(seed=0)
         vec.step(np.zeros((2, 4), dtype=np.float32))
         assert torch.get_num_threads() == 1
-        assert numba.threading_layer() != "omp"
+        try:
+            layer = numba.threading_layer()
+        except ValueError:  # NUMBA_NUM_THREADS=1: the step ran serially and numba started no pool
+            layer = None
+        assert layer != "omp"
     finally:
         torch.set_num_threads(before)
