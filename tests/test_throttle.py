@@ -110,8 +110,8 @@ def test_a_bounce_during_the_push_comes_back_gently():
 def test_the_pipelines_ceiling_hold_has_a_margin_and_half_of_it_falls():
     """The throttle search settles above the slip point: its collective holds, half of it cannot.
 
-    At 0 deg the pads only touch; a collective of half the hold's cannot carry the vehicle's
-    weight against the ceiling (the proximity gain is at most about 1.2), so the perch is lost.
+    At 0 deg the thrust alone holds the pads on the ceiling; half the hold's collective is far
+    below the slip point (the perch was lost at 0.8 of it on 2026-12-24), so the vehicle falls.
     """
     from perch_gym.baselines.scripted.hold_floor import fly
 

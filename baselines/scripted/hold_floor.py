@@ -28,6 +28,7 @@ import numpy as np
 
 import perch_gym  # noqa: F401  (registers the ids)
 from perch_gym.baselines.scripted import ScriptedPerchPolicy
+from perch_gym.cli_checks import check_seed
 from perch_gym.util.validation import UsageError, check_option
 
 SETTLE_S = 2.0  # s after the change of collective before the power is measured
@@ -55,7 +56,7 @@ def fly(incline_deg: float, fraction: float | None, hold_from: float, test_secon
     pilot = ScriptedPerchPolicy(env)
     obs, _ = env.reset(seed=seed)
     dt = env.unwrapped.config.control_dt
-    steps_before, steps_after = round(hold_from / dt), round(test_seconds / dt)
+    steps_before, steps_after, settle = round(hold_from / dt), round(test_seconds / dt), round(SETTLE_S / dt)
     held_action, powers, perched, info = None, [], [], {"perched": False}
     for step in range(steps_before + steps_after):
         action, _ = pilot.predict(obs)
@@ -64,14 +65,18 @@ def fly(incline_deg: float, fraction: float | None, hold_from: float, test_secon
             if fraction is not None:
                 action = np.array([held_action[0] * fraction, 0.0, 0.0, 0.0], dtype=np.float32)
         obs, _, terminated, truncated, info = env.step(action)
-        if step >= steps_before + round(SETTLE_S / dt):
+        if step >= steps_before + settle:
             powers.append(float(info["power_w"]))
             perched.append(bool(info["perched"]))
         if terminated or truncated:
             break
     env.close()
+    if held_action is None:
+        raise RuntimeError(
+            f"the pipeline's episode at {incline_deg:g} deg ended before --hold-from {hold_from:g} s"
+        )
     flown = 1.0 if fraction is None else fraction
-    complete = len(perched) == steps_after - round(SETTLE_S / dt)
+    complete = len(perched) == steps_after - settle
     share = float(np.mean(perched)) if perched else 0.0
     power = float(np.mean(powers)) if powers else float("nan")
     held = complete and share == 1.0 and bool(info["perched"])
@@ -102,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
             check_option("--fractions", fraction, 0.0, 1.5)
         check_option("--hold-from", args.hold_from, 5.0, 60.0)
         check_option("--test-seconds", args.test_seconds, SETTLE_S + 1.0, 60.0)
-        check_option("--seed", args.seed, 0, 2**31 - 1, integer=True)
+        check_seed(args.seed)
     except UsageError as error:
         parser.error(str(error))
     print("| incline (deg) | collective | of the pipeline's | power (W) | perched | held |")
