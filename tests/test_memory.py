@@ -176,6 +176,7 @@ def history_run(tmp_path_factory):
 def test_a_history_policy_reads_the_raw_env_and_flies_a_batch_as_its_episodes(history_run):
     card, out = history_run
     assert card["history"] == 3 and json.loads((out / "model.json").read_text())["history"] == 3
+    assert "reads the last 3 observations side by side" in (out / "model.md").read_text()
     policy = load_policy(out / "model.zip")
     assert is_recurrent(policy) and policy.normalisation.obs_mean.shape == (96,)
     obs = np.random.default_rng(1).uniform(-1.0, 1.0, (2, 32)).astype(np.float32)

@@ -130,6 +130,9 @@ def test_train_residual_writes_a_card_that_loads_and_refuses_what_does_not_fit(t
     card = train(args)
     assert card["residual"] == {"base": PIPELINE, "scale": 0.2} and card["curriculum"] is None
     assert load_policy(tmp_path / "run" / "model.zip").residual["scale"] == 0.2
+    # The card tells a reader what the residual may change, and by how much.
+    assert f"A residual policy on `{PIPELINE}`" in (tmp_path / "run" / "model.md").read_text()
+    assert "at most 0.2 times a correction in [-1, 1]" in (tmp_path / "run" / "model.md").read_text()
     # Resumed with a later goal, it goes on from its checkpoint (the 36-value input read back).
     resumed = build_parser().parse_args(["--out", str(tmp_path / "run"), "--resume", "--timesteps", "512"])
     assert train(resumed)["timesteps"] == 512

@@ -54,6 +54,7 @@ from perch_gym.train.hold_labels import HOLD_LABELS, fraction_held, relabel_stil
 from perch_gym.train.run_files import (
     algorithm_kwargs,
     evaluation_markdown,
+    inputs_markdown,
     jsonable,
     load_hyperparams,
     model_bytes,
@@ -882,6 +883,7 @@ def _card_markdown(card: dict[str, Any]) -> str:
         f"{card['method']}.\n\n"
         f"{card['timesteps']:,} env steps flown ({card['labelled_states']:,} labelled states) "
         f"in {card['wall_clock_s'] / 60:.1f} min, seed {card['seed']}.\n\n"
+        + inputs_markdown(card)
         + evaluation_markdown(card["evaluation"])
     )
 

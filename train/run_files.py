@@ -148,6 +148,23 @@ def evaluation_markdown(e: dict[str, Any]) -> str:
     )
 
 
+def inputs_markdown(card: dict[str, Any]) -> str:
+    """The card's sentence on what the network reads and, for a residual, what it may change."""
+    text = ""
+    if (card.get("history") or 1) > 1:
+        steps = card["history"]
+        text += f"The network reads the last {steps} observations side by side, the newest last.\n\n"
+    residual = card.get("residual")
+    if residual:
+        text += (
+            f"A residual policy on `{residual['base']}` (the paper's pipeline, built per vehicle): it "
+            f"reads the observation and the pipeline's action, and each component of the action flown "
+            f"is the pipeline's plus at most {residual['scale']:g} times a correction in [-1, 1], "
+            "clipped to [-1, 1].\n\n"
+        )
+    return text
+
+
 def evaluation_summary(e: dict[str, Any]) -> str:
     """One line of the evaluation for the terminal."""
     return (

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 from perch_gym.train.run_files import (
     algorithm_kwargs,
     evaluation_markdown,
+    inputs_markdown,
     jsonable,
     model_bytes,
     unit_variance_where_constant,
@@ -461,5 +462,6 @@ def _card_markdown(card: dict[str, Any]) -> str:
         f"{card['timesteps']:,} env steps in {card['wall_clock_s'] / 60:.1f} min "
         f"({card['steps_per_s']:,.0f} steps/s), seed {card['seed']}.\n\n"
         + start
+        + inputs_markdown(card)
         + evaluation_markdown(card["evaluation"])
     )
