@@ -79,7 +79,11 @@ def test_the_shipped_policies_act_exactly_as_they_did_with_the_pickles():
     for name in names:
         policy = load_policy(name)
         observations = recorded[f"{name}/observations"]
-        actions = np.array([policy.predict(obs)[0] for obs in observations])
+        if policy.history is not None or policy.residual is not None:  # recorded: the network's input
+            inputs = [policy.normalise(x) for x in observations]
+            actions = np.array([policy.model.predict(x, deterministic=True)[0] for x in inputs])
+        else:
+            actions = np.array([policy.predict(obs)[0] for obs in observations])
         np.testing.assert_array_equal(actions, recorded[f"{name}/actions"], err_msg=name)
 
 
