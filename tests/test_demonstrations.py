@@ -56,6 +56,34 @@ def test_perched_states_weigh_the_perched_weight_and_the_folder_finds_its_file(t
     assert data["observations"].shape[0] == data["labels"].shape[0] == 40
 
 
+def test_a_history_policys_demonstrations_are_stacked_as_it_stacks_them_in_flight(tmp_path):
+    """Each state gets the last 3 observations of its own episode, as ObservationHistory stacks them."""
+    from perch_gym.sb3.memory import ObservationHistory
+
+    path = demonstrations_file(tmp_path, n=12, perched=2)
+    with np.load(path) as data:
+        observations, labels = data["observations"], data["labels"]
+    lengths = [5, 7]  # two episodes
+    np.savez(path, observations=observations, labels=labels, episode_lengths=np.array(lengths))
+    data = load_demonstrations(path, perched_weight=0.5, history=3)
+    history, state, expected = ObservationHistory(3, observations.shape[1]), None, []
+    for index, obs in enumerate(observations):
+        start = np.array([index in (0, lengths[0])])  # each episode's first state clears the stack
+        stacked, state = history.stack(obs, state, start)
+        expected.append(stacked)
+    np.testing.assert_array_equal(data["observations"], np.array(expected))
+    np.testing.assert_array_equal(data["weights"], [0.5, 0.5] + [1.0] * 10)  # from the current observation
+    np.savez(path, observations=observations, labels=labels)
+    with pytest.raises(ValueError, match="keeps no episode lengths.*--history 3"):
+        load_demonstrations(path, history=3)
+    np.savez(path, observations=observations, labels=labels, episode_lengths=np.array([5, 6]))
+    with pytest.raises(ValueError, match="data.npz: episode lengths sum to 11; there are 12 states"):
+        load_demonstrations(path, history=3)
+    np.savez(path, observations=np.zeros((12, 64), np.float32), labels=labels)
+    with pytest.raises(ValueError, match="want one 32-value observation per label"):
+        load_demonstrations(path)
+
+
 def _model():
     import stable_baselines3 as sb3
     from stable_baselines3.common.env_util import make_vec_env

@@ -24,16 +24,22 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from perch_gym.envs.observation import OBS_SIZE
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.util.validation import check_number
 
 
-def load_demonstrations(path: str | Path, perched_weight: float = 1.0) -> dict[str, np.ndarray]:
+def load_demonstrations(
+    path: str | Path, perched_weight: float = 1.0, history: int = 1
+) -> dict[str, np.ndarray]:
     """Observations, labels and per-state weights from an imitation run's ``data.npz``.
 
     ``path`` is the file or the run folder that holds it. States with all four
     pads on the plane weigh ``perched_weight``, the rest 1 (as ``perch-gym
-    imitate --perched-weight`` fits them).
+    imitate --perched-weight`` fits them). With ``history`` > 1 (a policy that
+    reads the last observations, ``perch-gym train --history``) each state's
+    observation is stacked with the ones before it in its episode, as the
+    policy stacks them in flight; that needs the episode lengths the file keeps.
     """
     path = Path(path)
     file = path / "data.npz" if path.is_dir() else path
@@ -44,14 +50,33 @@ def load_demonstrations(path: str | Path, perched_weight: float = 1.0) -> dict[s
         with np.load(file) as data:
             observations = np.asarray(data["observations"], dtype=np.float32)
             labels = np.clip(np.asarray(data["labels"], dtype=np.float32), -1.0, 1.0)
+            lengths = data["episode_lengths"].tolist() if "episode_lengths" in data.files else None
     except (KeyError, ValueError, OSError) as error:
         raise ValueError(f"demonstrations: {file} is not an imitation run's data.npz ({error})") from error
-    if len(observations) == 0 or len(observations) != len(labels):
+    if len(observations) == 0 or len(observations) != len(labels) or observations.shape[1:] != (OBS_SIZE,):
         raise ValueError(
-            f"demonstrations: {file} holds {len(observations)} observations and {len(labels)} labels"
+            f"demonstrations: {file} holds observations of shape {observations.shape} and {len(labels)} "
+            f"labels (want one {OBS_SIZE}-value observation per label)"
         )
     weights = perched_weights(observations, perched_weight)
+    if history > 1:
+        observations = _stacked(file, observations, lengths, history)
     return {"observations": observations, "labels": labels, "weights": weights}
+
+
+def _stacked(file: Path, observations: np.ndarray, lengths: list[int] | None, history: int) -> np.ndarray:
+    """Each state's last ``history`` observations in its episode (the file's ``episode_lengths``)."""
+    from perch_gym.sb3.memory import ObservationHistory
+
+    if lengths is None:
+        raise ValueError(
+            f"demonstrations: {file} keeps no episode lengths, so its states cannot be stacked "
+            f"for --history {history} (an imitation run written since it kept them can be)"
+        )
+    try:
+        return ObservationHistory(history, OBS_SIZE).stack_episodes(observations, lengths)
+    except ValueError as error:
+        raise ValueError(f"demonstrations: {file}: {error}") from None
 
 
 class DemonstrationLoss(BaseCallback):

@@ -655,14 +655,7 @@ class DaggerRun:
         """
         if self.history is None:
             return self.observations
-        steps, parts, start = self.history.steps, [], 0
-        for length in self.lengths:
-            episode = self.observations[start : start + length]
-            padded = np.concatenate([np.zeros((steps - 1, OBS_SIZE), np.float32), episode])
-            windows = np.lib.stride_tricks.sliding_window_view(padded, (steps, OBS_SIZE))
-            parts.append(windows.reshape(length, steps * OBS_SIZE))
-            start += length
-        return np.concatenate(parts).astype(np.float32)
+        return self.history.stack_episodes(self.observations, self.lengths)
 
     def fit(self, epochs: int, learning_rate: float | None = None, seed: int = 0) -> float:
         """Fit the network to every labelled state so far; return the last epoch's mean loss."""

@@ -77,7 +77,7 @@ def _demonstration_loss(args: argparse.Namespace) -> Any:
     if args.algo != "ppo":
         raise UsageError(f"--demonstrations works with --algo ppo, got --algo {args.algo}")
     return DemonstrationLoss(
-        load_demonstrations(args.demonstrations, args.demo_perched_weight),
+        load_demonstrations(args.demonstrations, args.demo_perched_weight, history_steps(args)),
         batches=args.demo_batches,
         seed=args.seed,
     )

@@ -92,6 +92,25 @@ class ObservationHistory:
         stacked[:, -self.obs_size :] = rows
         return (stacked if obs.ndim == 2 else stacked[0]), (stacked[None],)
 
+    def stack_episodes(self, observations: np.ndarray, lengths: list[int]) -> np.ndarray:
+        """The stack :meth:`stack` builds in flight, for every state of recorded episodes at once.
+
+        Args:
+            observations: ``(sum(lengths), obs_size)``, the episodes one after another.
+            lengths: each episode's number of states.
+
+        """
+        if sum(lengths) != len(observations):
+            raise ValueError(f"episode lengths sum to {sum(lengths)}; there are {len(observations)} states")
+        parts, start = [], 0
+        for length in lengths:
+            episode = np.asarray(observations[start : start + length], dtype=np.float32)
+            padded = np.concatenate([np.zeros((self.steps - 1, self.obs_size), np.float32), episode])
+            windows = np.lib.stride_tricks.sliding_window_view(padded, (self.steps, self.obs_size))
+            parts.append(windows.reshape(length, self.steps * self.obs_size))
+            start += length
+        return np.concatenate(parts).astype(np.float32)
+
 
 class VehicleMemory:
     """``policy``'s state for each of ``num_vehicles`` vehicles, behind the usual ``predict``.
