@@ -104,7 +104,7 @@ nav:
           - 2026-12-22 SAC with a low entropy target: experiments/2026-12-22-low-entropy-sac.md
           - 2026-12-24 A smaller residual, the hold's floor, the flip at 2 m: experiments/2026-12-24-residual-scale-and-ground-2m.md
           - 2026-12-25 The residual and the history network shipped: experiments/2026-12-25-shipped-residual-and-history.md
-          - 2026-12-15 to 2026-12-22 Set-up and benchmark timings: experiments/2026-12-22-setup-timings.md
+          - 2026-12-15 to 2026-12-25 Set-up and benchmark timings: experiments/2026-12-22-setup-timings.md
   - Minari dataset: dataset.md
   - Benchmark: benchmark/index.md
   - Performance: performance.md
