@@ -25,6 +25,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from perch_gym.envs.observation import OBS_SIZE
+from perch_gym.sb3.memory import ObservationHistory
 from perch_gym.train.action_loss import actor_parameters, perched_weights, weighted_action_error
 from perch_gym.util.validation import check_number
 
@@ -66,8 +67,6 @@ def load_demonstrations(
 
 def _stacked(file: Path, observations: np.ndarray, lengths: list[int] | None, history: int) -> np.ndarray:
     """Each state's last ``history`` observations in its episode (the file's ``episode_lengths``)."""
-    from perch_gym.sb3.memory import ObservationHistory
-
     if lengths is None:
         raise ValueError(
             f"demonstrations: {file} keeps no episode lengths, so its states cannot be stacked "

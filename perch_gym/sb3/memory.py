@@ -109,7 +109,7 @@ class ObservationHistory:
             windows = np.lib.stride_tricks.sliding_window_view(padded, (self.steps, self.obs_size))
             parts.append(windows.reshape(length, self.steps * self.obs_size))
             start += length
-        return np.concatenate(parts).astype(np.float32)
+        return np.concatenate(parts)  # float32: the episodes and the padding both are
 
 
 class VehicleMemory:
